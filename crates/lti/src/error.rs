@@ -1,0 +1,57 @@
+//! Errors of the LTI layer.
+
+/// Bad input to an LTI routine, or a Riccati equation without the solution asked for.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum LtiError {
+    /// A matrix has the wrong shape.
+    #[error("{what} has shape {got_rows}x{got_cols}, expected {expected}")]
+    DimensionMismatch {
+        /// Which matrix.
+        what: String,
+        /// The expected shape, in words (for example `"4x4 (n x n)"`).
+        expected: String,
+        /// Rows received.
+        got_rows: usize,
+        /// Columns received.
+        got_cols: usize,
+    },
+    /// A NaN or infinite entry.
+    #[error("{what}[{row}][{col}] = {value} is not finite; every entry must be a finite number")]
+    NonFinite {
+        /// Which matrix.
+        what: String,
+        /// Row of the entry.
+        row: usize,
+        /// Column of the entry.
+        col: usize,
+        /// The value found.
+        value: f64,
+    },
+    /// A matrix that must be symmetric positive (semi)definite is not.
+    #[error("{what} must be symmetric positive {kind}: {detail}")]
+    NotPositive {
+        /// Which matrix.
+        what: String,
+        /// `"definite"` or `"semidefinite"`.
+        kind: String,
+        /// What was found (asymmetry or the smallest eigenvalue).
+        detail: String,
+    },
+    /// A scalar parameter out of range.
+    #[error("{what} = {value} is invalid: {expected}")]
+    InvalidParameter {
+        /// Which parameter.
+        what: String,
+        /// The value received.
+        value: f64,
+        /// The accepted range, in words.
+        expected: String,
+    },
+    /// No stabilising solution of a Riccati equation exists (or none was found).
+    #[error("Riccati equation has no stabilising solution: {reason}")]
+    NoStabilizingSolution {
+        /// What went wrong (non-convergence, residual, unstable closed loop, ...).
+        reason: String,
+    },
+}

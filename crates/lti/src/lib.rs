@@ -1,0 +1,24 @@
+//! Linear time-invariant building blocks for Sightline.
+//!
+//! The plant everywhere in Sightline is the discrete-time system
+//!
+//! ```text
+//! x_{k+1} = A x_k + B u_k + H w_k,     y_k = C x_k + e_k
+//! ```
+//!
+//! with state `x ∈ R^n`, input `u ∈ R^m`, output `y ∈ R^p`, process disturbance `w ∈ R^{n_w}` and
+//! measurement (perception) error `e ∈ R^p` (Section 2 of Dean et al., *Robust Guarantees for
+//! Perception-Based Control*). This crate holds the validated system type, the standard models
+//! (double integrator, waypoint tracking-error form), Riccati-based baselines (LQR, Kalman, LQG),
+//! the [`Controller`] interface every controller implements, and a closed-loop simulator.
+#![warn(missing_docs)]
+
+pub mod controller;
+pub mod error;
+pub mod matrix;
+pub mod system;
+
+pub use controller::{Controller, StateSpaceController};
+pub use error::LtiError;
+pub use matrix::Mat;
+pub use system::StateSpace;
