@@ -58,7 +58,14 @@ impl StateSpaceController {
         let m = ck.nrows();
         check_matrix("C_K", &ck, m, nk, "m x n_K")?;
         check_matrix("D_K", &dk, m, p, "m x p")?;
-        Ok(Self { xi: vec![0.0; nk], scratch: vec![0.0; nk], ak, bk, ck, dk })
+        Ok(Self {
+            xi: vec![0.0; nk],
+            scratch: vec![0.0; nk],
+            ak,
+            bk,
+            ck,
+            dk,
+        })
     }
 
     /// Controller order `n_K`.

@@ -48,6 +48,51 @@ pub enum LtiError {
         /// The accepted range, in words.
         expected: String,
     },
+    /// A matrix that must be stable (spectral radius below one) is not.
+    #[error(
+        "{what} has spectral radius {spectral_radius} >= 1: a stable matrix (all eigenvalues strictly \
+         inside the unit circle) is required; {hint}"
+    )]
+    NotStable {
+        /// Which matrix.
+        what: String,
+        /// Its spectral radius `max |lambda_i|`.
+        spectral_radius: f64,
+        /// What would fix it.
+        hint: String,
+    },
+    /// The eigenvalue (real Schur) iteration did not converge.
+    #[error("eigenvalues of {what} could not be computed: the Schur iteration did not converge")]
+    EigenvalueFailure {
+        /// Which matrix.
+        what: String,
+    },
+    /// A plant that is not of the waypoint (position-reference) form was given to
+    /// [`crate::tracking_error_form`].
+    #[error(
+        "plant is not of waypoint-tracking form: {condition} fails with max |entry| = {max_abs_residual} \
+         (tolerance {tolerance}); {why}"
+    )]
+    NotWaypointForm {
+        /// The violated identity, for example `"(A - I) C^T = 0"`.
+        condition: String,
+        /// Largest absolute entry of the residual of that identity.
+        max_abs_residual: f64,
+        /// The tolerance it was compared with.
+        tolerance: f64,
+        /// Why the identity is needed.
+        why: String,
+    },
+    /// A sequence (of disturbances, errors, ...) has the wrong length.
+    #[error("{what} has length {got}, expected {expected}")]
+    LengthMismatch {
+        /// Which sequence (for example `"w[3]"` or `"e"`).
+        what: String,
+        /// The length required.
+        expected: usize,
+        /// The length received.
+        got: usize,
+    },
     /// No stabilising solution of a Riccati equation exists (or none was found).
     #[error("Riccati equation has no stabilising solution: {reason}")]
     NoStabilizingSolution {

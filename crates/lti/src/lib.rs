@@ -16,9 +16,15 @@
 pub mod controller;
 pub mod error;
 pub mod matrix;
+pub mod models;
+pub mod riccati;
 pub mod system;
 
 pub use controller::{Controller, StateSpaceController};
 pub use error::LtiError;
 pub use matrix::Mat;
+pub use models::{double_integrator, tracking_error_form, InputScaling};
+pub use riccati::{
+    solve_dare, solve_dare_with, solve_dlyap, spectral_radius, DareOptions, DareSolution,
+};
 pub use system::StateSpace;

@@ -69,7 +69,8 @@ pub mod rows {
     /// Deserialise from `[[row 0], [row 1], ...]`; ragged rows are an error.
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Mat, D::Error> {
         let rows: Vec<Vec<f64>> = Vec::deserialize(d)?;
-        from_rows(&rows).ok_or_else(|| D::Error::custom("ragged matrix: all rows must have the same length"))
+        from_rows(&rows)
+            .ok_or_else(|| D::Error::custom("ragged matrix: all rows must have the same length"))
     }
 
     /// The same for a list of matrices (FIR taps).

@@ -22,7 +22,13 @@ pub struct StateSpace {
 }
 
 /// Check that `m` has the shape `(rows, cols)` and only finite entries.
-pub fn check_matrix(what: &str, m: &Mat, rows: usize, cols: usize, expected: &str) -> Result<(), LtiError> {
+pub fn check_matrix(
+    what: &str,
+    m: &Mat,
+    rows: usize,
+    cols: usize,
+    expected: &str,
+) -> Result<(), LtiError> {
     if m.nrows() != rows || m.ncols() != cols {
         return Err(LtiError::DimensionMismatch {
             what: what.to_string(),
@@ -37,7 +43,12 @@ pub fn check_matrix(what: &str, m: &Mat, rows: usize, cols: usize, expected: &st
 /// Check that every entry of `m` is finite.
 pub fn check_finite(what: &str, m: &Mat) -> Result<(), LtiError> {
     if let Some((row, col, value)) = first_non_finite(m) {
-        return Err(LtiError::NonFinite { what: what.to_string(), row, col, value });
+        return Err(LtiError::NonFinite {
+            what: what.to_string(),
+            row,
+            col,
+            value,
+        });
     }
     Ok(())
 }
@@ -72,7 +83,13 @@ impl StateSpace {
                 got_cols: c.ncols(),
             });
         }
-        check_matrix("C", &c, c.nrows(), n, &format!("p x {n} (n columns, like A)"))?;
+        check_matrix(
+            "C",
+            &c,
+            c.nrows(),
+            n,
+            &format!("p x {n} (n columns, like A)"),
+        )?;
         let h = h.unwrap_or_else(|| Mat::identity(n, n));
         if h.ncols() == 0 {
             return Err(LtiError::DimensionMismatch {
@@ -82,7 +99,13 @@ impl StateSpace {
                 got_cols: h.ncols(),
             });
         }
-        check_matrix("H", &h, n, h.ncols(), &format!("{n} x n_w (n rows, like A)"))?;
+        check_matrix(
+            "H",
+            &h,
+            n,
+            h.ncols(),
+            &format!("{n} x n_w (n rows, like A)"),
+        )?;
         Ok(Self { a, b, c, h })
     }
 
@@ -125,18 +148,18 @@ impl StateSpace {
         debug_assert_eq!(x.len(), n);
         debug_assert_eq!(u.len(), m);
         debug_assert_eq!(w.len(), nw);
-        for i in 0..n {
+        for (i, xi) in x_next.iter_mut().enumerate().take(n) {
             let mut s = 0.0;
-            for j in 0..n {
-                s += self.a[(i, j)] * x[j];
+            for (j, xj) in x.iter().enumerate().take(n) {
+                s += self.a[(i, j)] * xj;
             }
-            for j in 0..m {
-                s += self.b[(i, j)] * u[j];
+            for (j, uj) in u.iter().enumerate().take(m) {
+                s += self.b[(i, j)] * uj;
             }
-            for j in 0..nw {
-                s += self.h[(i, j)] * w[j];
+            for (j, wj) in w.iter().enumerate().take(nw) {
+                s += self.h[(i, j)] * wj;
             }
-            x_next[i] = s;
+            *xi = s;
         }
     }
 
@@ -164,7 +187,8 @@ mod tests {
         assert!(matches!(e, LtiError::DimensionMismatch { ref what, .. } if what == "B"));
         let e = StateSpace::new(a.clone(), b.clone(), Mat::zeros(1, 3), None).unwrap_err();
         assert!(matches!(e, LtiError::DimensionMismatch { ref what, .. } if what == "C"));
-        let e = StateSpace::new(a.clone(), b.clone(), c.clone(), Some(Mat::zeros(3, 1))).unwrap_err();
+        let e =
+            StateSpace::new(a.clone(), b.clone(), c.clone(), Some(Mat::zeros(3, 1))).unwrap_err();
         assert!(matches!(e, LtiError::DimensionMismatch { ref what, .. } if what == "H"));
         let mut an = a.clone();
         an[(1, 0)] = f64::NAN;
