@@ -152,6 +152,12 @@ class Model:
             cons += [Xw[:, :n] == I,
                      Xw[:, n:] == Xw[:, :-n] @ kA + Xe[:, :-p] @ kC,
                      Xw[:, -n:] @ A + Xe[:, -p:] @ C == 0]
+        elif constraints == "paper-printed-index":
+            # NEGATIVE CONTROL ONLY: the column equations with the paper's printed coefficient
+            # Phi_xe(k+1) C (and Phi_ue(k+1) C) replacing the u-w column block. Not achievable.
+            cons = cons[:6]
+            cons += [Xw[:, n:] == Xw[:, :-n] @ kA + Xe[:, p:] @ kC, Xw[:, -n:] @ A == 0,
+                     Uw[:, n:] == Uw[:, :-n] @ kA + Ue[:, p:] @ kC, Uw[:, -n:] @ A == 0]
         elif constraints != "minimal":
             raise ValueError(constraints)
         self.constraints = cons
@@ -717,6 +723,18 @@ def run(out_dir, quick=False):
                     check(d <= 1e-6 * full["optimal_value"], f"full vs minimal {d}", failures)
                     redundancy.append(dict(horizon=T, feedthrough=ft, objective=obj,
                                            full=full["optimal_value"], minimal=e["optimal_value"]))
+    # Negative control: the paper's printed column index gives a response that the realised
+    # controller does not reproduce (so the simulation check has teeth).
+    negative = []
+    for ft in (False, True):
+        e = nominal_problem(s, 20, ft, "h2_squared", constraints="paper-printed-index")
+        check(e["sim_check_rel_err"] > 1e-2, "printed-index response unexpectedly achievable",
+              failures)
+        e["note"] = ("NOT a reference value: column equations written with the paper's printed "
+                     "Phi_xe(k+1) C; the response is not achievable (see sim_check_rel_err)")
+        negative.append(e)
+        log(f"negative control (paper-printed index) T=20 ft={ft}: value {e['optimal_value']:.8g}, "
+            f"sim mismatch {e['sim_check_rel_err']:.2f}")
     # Feedthrough can only help.
     for T in Ts:
         for obj in ("l1", "h2_squared"):
@@ -726,10 +744,13 @@ def run(out_dir, quick=False):
                        and p["objective"] == obj)
             check(ft_["optimal_value"] <= sp_["optimal_value"] * (1 + 1e-7),
                   f"feedthrough worse T={T} {obj}", failures)
+    # No LQG reference for paper-waypoint: H = -C^T excites only the positions, so (A, H) is not
+    # stabilisable and the Kalman DARE has no stabilising solution (the infimum is not attained).
     doc = header("nominal", ["paper-waypoint"])
     doc["problems"] = problems
     doc["phi_xe_constrained_problems"] = constrained
     doc["redundant_vs_minimal_constraint_set"] = redundancy
+    doc["negative_control_paper_printed_index"] = negative
     write(os.path.join(out_dir, "nominal_paper_waypoint.json"), doc)
 
     # Debug case with taps.
