@@ -1,0 +1,648 @@
+//! Solving synthesis problems: formulation, Clarabel, post-solve verification.
+//!
+//! # The program
+//!
+//! For a [`SynthesisProblem`] with objective `f` and norm constraints,
+//!
+//! ```text
+//! minimise    f(Phi)            (||Z||_L1, ||Z||_H2^2 or sum_k c_k ||B_k||_L1 + c_0)
+//! subject to  Phi achievable, FIR with horizon T   (see crate::response)
+//!             sum_k c_jk ||B_jk Phi||_L1 + c_j0 <= b_j     for every constraint j
+//! ```
+//!
+//! is solved as one sparse conic program (an LP for L1 objectives, a QP for H2) by Clarabel.
+//! After the solve the response is read back and everything is **recomputed from the response
+//! alone**: achievability residuals, the objective, every norm and constraint. The result's
+//! `status` is [`SynthesisStatus::Optimal`] only if the solver reports success *and* these checks
+//! pass.
+//!
+//! [`minimize_ratio`] solves the linear-fractional program
+//! `min (sum a_k ||B_k|| + a_0) / (b_0 - sum b_k ||B_k||)` by the Charnes–Cooper transformation
+//! (one LP), which is how the robust program finds its smallest feasible `gamma`.
+
+use crate::error::{SlsError, SynthesisStatus};
+use crate::norms;
+use crate::problem::{Block, NormConstraint, Objective, SynthesisProblem};
+use crate::program::{self, EpigraphRow, Program, ProgramObjective};
+use crate::response::{AchievabilityResiduals, FirResponse};
+use crate::structure;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use serde::{Deserialize, Serialize};
+use sightline_lti::StateSpace;
+use std::time::Instant;
+
+/// Solver settings. Defaults are in brackets.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SolverSettings {
+    /// Interior-point iteration limit [200].
+    pub max_iter: u32,
+    /// Wall-clock limit per solve in seconds [`f64::INFINITY`: none].
+    pub time_limit: f64,
+    /// Clarabel's feasibility and relative/absolute gap tolerances [1e-8].
+    pub tolerance: f64,
+    /// Largest achievability residual accepted by the post-solve verification, relative to
+    /// `max(1, max |Phi|)` [1e-6].
+    pub verify_tolerance: f64,
+    /// Use iterative refinement of the KKT solves from the first attempt [false: only when
+    /// the first attempt does not reach `Solved`].
+    pub iterative_refinement: bool,
+    /// Exploit identical independent subsystems ([`crate::structure`]) [true].
+    pub exploit_structure: bool,
+    /// Print Clarabel's iteration log to stdout [false].
+    pub verbose: bool,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        Self {
+            max_iter: 200,
+            time_limit: f64::INFINITY,
+            tolerance: 1e-8,
+            verify_tolerance: 1e-6,
+            iterative_refinement: false,
+            exploit_structure: true,
+            verbose: false,
+        }
+    }
+}
+
+/// What the solve cost and what the solver said.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolveDiagnostics {
+    /// Clarabel's own status, as its variant name.
+    pub solver_status: String,
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Time inside Clarabel (seconds).
+    pub solver_seconds: f64,
+    /// Time to build the sparse problem (seconds).
+    pub setup_seconds: f64,
+    /// Wall time of the whole call, including verification (seconds).
+    pub total_seconds: f64,
+    /// Number of variables of the program solved.
+    pub variables: usize,
+    /// Number of equality rows.
+    pub equality_rows: usize,
+    /// Number of inequality rows.
+    pub inequality_rows: usize,
+    /// Nonzeros of the constraint matrix.
+    pub nonzeros: usize,
+    /// Identical independent subsystems found (the program was solved for one of them).
+    pub identical_subsystems: usize,
+    /// The first solve (without iterative refinement) did not succeed and was repeated with it.
+    pub retried_with_refinement: bool,
+    /// Objective value reported by the solver (compare with the recomputed one).
+    pub solver_objective: f64,
+    /// Clarabel's primal residual.
+    pub primal_residual: f64,
+    /// Clarabel's dual residual.
+    pub dual_residual: f64,
+}
+
+/// A norm constraint evaluated on the returned response.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ConstraintReport {
+    /// The constraint's name.
+    pub name: String,
+    /// Recomputed left-hand side.
+    pub lhs: f64,
+    /// Its bound.
+    pub bound: f64,
+    /// Recomputed norms of the terms, in order.
+    pub norms: Vec<f64>,
+}
+
+/// The result of a synthesis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Synthesis {
+    /// How the solve ended (verified).
+    pub status: SynthesisStatus,
+    /// The optimal response, when the solver returned one.
+    pub response: Option<FirResponse>,
+    /// Objective recomputed from the response (`NaN` without a response).
+    pub objective: f64,
+    /// Achievability residuals recomputed from the response.
+    pub residuals: Option<AchievabilityResiduals>,
+    /// Every constraint, recomputed.
+    pub constraints: Vec<ConstraintReport>,
+    /// Why the problem is infeasible or not solved, and what to change.
+    pub diagnosis: Option<String>,
+    /// Solver diagnostics.
+    pub diagnostics: SolveDiagnostics,
+}
+
+fn map_status(s: SolverStatus) -> SynthesisStatus {
+    match s {
+        SolverStatus::Solved => SynthesisStatus::Optimal,
+        SolverStatus::AlmostSolved => SynthesisStatus::Inaccurate,
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+            SynthesisStatus::Infeasible
+        }
+        SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible => {
+            SynthesisStatus::Unbounded
+        }
+        SolverStatus::MaxIterations => SynthesisStatus::IterationLimit,
+        SolverStatus::MaxTime => SynthesisStatus::TimeLimit,
+        _ => SynthesisStatus::NumericalError,
+    }
+}
+
+/// A raw solve of one program.
+struct RawSolve {
+    status: SynthesisStatus,
+    response: Option<FirResponse>,
+    diagnostics: SolveDiagnostics,
+}
+
+/// Deduplicating list of L1 norms used by a program.
+#[derive(Default)]
+struct NormSet(Vec<Block>);
+
+impl NormSet {
+    fn index(&mut self, b: &Block) -> usize {
+        if let Some(i) = self
+            .0
+            .iter()
+            .position(|x| x.left == b.left && x.right == b.right)
+        {
+            return i;
+        }
+        self.0.push(b.clone());
+        self.0.len() - 1
+    }
+}
+
+fn solve_program(
+    sys: &StateSpace,
+    horizon: usize,
+    feedthrough: bool,
+    prog: &Program,
+    settings: &SolverSettings,
+) -> Result<RawSolve, SlsError> {
+    let t0 = Instant::now();
+    let data = program::build(sys, horizon, feedthrough, prog);
+    let setup_seconds = t0.elapsed().as_secs_f64();
+    let cones = [
+        SupportedConeT::ZeroConeT(data.n_eq),
+        SupportedConeT::NonnegativeConeT(data.n_ineq),
+    ];
+    let tol = settings.tolerance;
+    let run = |refine: bool| -> Result<DefaultSolver<f64>, SlsError> {
+        let csettings = DefaultSettingsBuilder::default()
+            .verbose(settings.verbose)
+            .max_iter(settings.max_iter)
+            .time_limit(settings.time_limit)
+            .tol_feas(tol)
+            .tol_gap_abs(tol)
+            .tol_gap_rel(tol)
+            .max_threads(1)
+            .iterative_refinement_enable(refine)
+            .build()
+            .map_err(|e| SlsError::Solver(e.to_string()))?;
+        let mut solver = DefaultSolver::new(&data.p, &data.q, &data.a, &data.b, &cones, csettings)
+            .map_err(|e| SlsError::Solver(format!("{e:?}")))?;
+        solver.solve();
+        Ok(solver)
+    };
+    // Iterative refinement of the KKT solves costs more than half of the time on these banded
+    // programs and is rarely needed; the first attempt runs without it, and any outcome other
+    // than `Solved` is retried with it (the response is verified independently afterwards).
+    let mut solver = run(settings.iterative_refinement)?;
+    let mut retried = false;
+    if !settings.iterative_refinement && solver.solution.status != SolverStatus::Solved {
+        let first = solver.solution.solve_time;
+        solver = run(true)?;
+        solver.solution.solve_time += first;
+        retried = true;
+    }
+    let sol = &solver.solution;
+    let status = map_status(sol.status);
+    let scale = match data.sigma {
+        Some(s) => sol.x[s],
+        None => 1.0,
+    };
+    let response = if status.has_solution() && scale > 0.0 {
+        Some(program::extract(&data.layout, &sol.x, scale))
+    } else {
+        None
+    };
+    let diagnostics = SolveDiagnostics {
+        solver_status: format!("{:?}", sol.status),
+        iterations: sol.iterations,
+        solver_seconds: sol.solve_time,
+        setup_seconds,
+        total_seconds: 0.0,
+        variables: data.q.len(),
+        equality_rows: data.n_eq,
+        inequality_rows: data.n_ineq,
+        nonzeros: data.a.nzval.len(),
+        identical_subsystems: 1,
+        retried_with_refinement: retried,
+        solver_objective: sol.obj_val,
+        primal_residual: sol.r_prim,
+        dual_residual: sol.r_dual,
+    };
+    Ok(RawSolve {
+        status,
+        response,
+        diagnostics,
+    })
+}
+
+/// Solve with structure exploitation: `blocks` lists every block the program uses (in the
+/// program's own numbering they are `norms` plus the H2 block, if any).
+fn solve_structured(
+    sys: &StateSpace,
+    horizon: usize,
+    feedthrough: bool,
+    prog: &Program,
+    settings: &SolverSettings,
+) -> Result<RawSolve, SlsError> {
+    if settings.exploit_structure {
+        let mut all: Vec<&Block> = prog.norms.iter().collect();
+        if let ProgramObjective::H2Squared(b) = &prog.objective {
+            all.push(b);
+        }
+        if let Some(red) = structure::identical_reduction(sys, &all) {
+            let k = prog.norms.len();
+            let mut small = prog.clone();
+            small.norms = red.blocks[..k].to_vec();
+            if let ProgramObjective::H2Squared(_) = &prog.objective {
+                small.objective = ProgramObjective::H2Squared(red.blocks[k].clone());
+            }
+            let mut raw = solve_program(&red.system, horizon, feedthrough, &small, settings)?;
+            raw.response = raw
+                .response
+                .map(|r| red.expand(&r, sys.n(), sys.m(), sys.p()));
+            raw.diagnostics.identical_subsystems = red.copies();
+            if let ProgramObjective::H2Squared(_) = &prog.objective {
+                raw.diagnostics.solver_objective *= red.copies() as f64;
+            }
+            return Ok(raw);
+        }
+    }
+    solve_program(sys, horizon, feedthrough, prog, settings)
+}
+
+/// Relative size used by the verification (`max(1, max |Phi|)`).
+fn response_scale(r: &FirResponse) -> f64 {
+    let mx = sightline_lti::matrix::max_abs;
+    let mut s: f64 = 1.0;
+    for t in 0..=r.horizon {
+        s = s
+            .max(mx(&r.phi_xw[t]))
+            .max(mx(&r.phi_xe[t]))
+            .max(mx(&r.phi_uw[t]))
+            .max(mx(&r.phi_ue[t]));
+    }
+    s
+}
+
+/// Recompute the objective of `obj` on a response.
+pub fn evaluate_objective(obj: &Objective, r: &FirResponse) -> f64 {
+    match obj {
+        Objective::L1(b) => norms::l1(&r.block_taps(&b.left, &b.right)),
+        Objective::H2Squared(b) => norms::h2_squared(&r.block_taps(&b.left, &b.right)),
+        Objective::L1Sum { terms, constant } => {
+            terms
+                .iter()
+                .map(|(c, b)| c * norms::l1(&r.block_taps(&b.left, &b.right)))
+                .sum::<f64>()
+                + constant
+        }
+    }
+}
+
+/// Recompute a constraint on a response.
+pub fn evaluate_constraint(c: &NormConstraint, r: &FirResponse) -> ConstraintReport {
+    let ns: Vec<f64> = c
+        .terms
+        .iter()
+        .map(|(_, b)| norms::l1(&r.block_taps(&b.left, &b.right)))
+        .collect();
+    ConstraintReport {
+        name: c.name.clone(),
+        lhs: c.lhs(&ns),
+        bound: c.bound,
+        norms: ns,
+    }
+}
+
+/// Verify a raw solve against the problem and fill the result.
+fn finish(
+    problem: &SynthesisProblem,
+    raw: RawSolve,
+    settings: &SolverSettings,
+    t0: Instant,
+) -> Synthesis {
+    let mut status = raw.status;
+    let mut diagnosis = None;
+    let mut objective = f64::NAN;
+    let mut residuals = None;
+    let mut constraints = Vec::new();
+    if let Some(r) = &raw.response {
+        let res = r.achievability_residuals(&problem.system);
+        objective = evaluate_objective(&problem.objective, r);
+        constraints = problem
+            .constraints
+            .iter()
+            .map(|c| evaluate_constraint(c, r))
+            .collect();
+        let scale = response_scale(r);
+        let tol = settings.verify_tolerance * scale;
+        if res.max() > tol {
+            status = SynthesisStatus::Inaccurate;
+            diagnosis = Some(format!(
+                "the solver's response violates achievability by {:.3e} (> {tol:.1e}); try a shorter horizon or a looser tolerance",
+                res.max()
+            ));
+        }
+        for c in &constraints {
+            let slack_tol = settings.verify_tolerance * c.bound.abs().max(1.0);
+            if c.lhs > c.bound + slack_tol {
+                status = SynthesisStatus::Inaccurate;
+                diagnosis = Some(format!(
+                    "constraint '{}' is violated after the solve: {:.6e} > {:.6e}",
+                    c.name, c.lhs, c.bound
+                ));
+            }
+        }
+        residuals = Some(res);
+    }
+    let mut diagnostics = raw.diagnostics;
+    diagnostics.total_seconds = t0.elapsed().as_secs_f64();
+    Synthesis {
+        status,
+        response: raw.response,
+        objective,
+        residuals,
+        constraints,
+        diagnosis,
+        diagnostics,
+    }
+}
+
+/// Turn a problem into the internal program.
+fn to_program(problem: &SynthesisProblem) -> Program {
+    let mut set = NormSet::default();
+    let objective = match &problem.objective {
+        Objective::L1(b) => ProgramObjective::Linear {
+            terms: vec![(set.index(b), 1.0)],
+            sigma_coef: 0.0,
+        },
+        Objective::H2Squared(b) => ProgramObjective::H2Squared(b.clone()),
+        Objective::L1Sum { terms, .. } => ProgramObjective::Linear {
+            terms: terms.iter().map(|(c, b)| (set.index(b), *c)).collect(),
+            sigma_coef: 0.0,
+        },
+    };
+    let rows = problem
+        .constraints
+        .iter()
+        .map(|c| EpigraphRow {
+            terms: c.terms.iter().map(|(w, b)| (set.index(b), *w)).collect(),
+            sigma_coef: c.constant,
+            rhs: c.bound,
+        })
+        .collect();
+    Program {
+        norms: set.0,
+        rows,
+        objective,
+        homogeneous: false,
+    }
+}
+
+/// Solve a synthesis problem. Bad input is an `Err`; every numerical outcome (including
+/// infeasibility) is an `Ok` with the corresponding [`SynthesisStatus`].
+pub fn synthesize(
+    problem: &SynthesisProblem,
+    settings: &SolverSettings,
+) -> Result<Synthesis, SlsError> {
+    let t0 = Instant::now();
+    problem.validate()?;
+    validate_settings(settings)?;
+    let prog = to_program(problem);
+    let raw = solve_structured(
+        &problem.system,
+        problem.horizon,
+        problem.feedthrough,
+        &prog,
+        settings,
+    )?;
+    let mut out = finish(problem, raw, settings, t0);
+    if out.status == SynthesisStatus::Infeasible {
+        out.diagnosis = Some(diagnose_infeasible(problem, settings)?);
+    } else if !out.status.has_solution() && out.diagnosis.is_none() {
+        out.diagnosis = Some(format!(
+            "the solver stopped with status {} after {} iterations; raise max_iter or the time limit, or rescale the problem",
+            out.status, out.diagnostics.iterations
+        ));
+    }
+    out.diagnostics.total_seconds = t0.elapsed().as_secs_f64();
+    Ok(out)
+}
+
+fn validate_settings(s: &SolverSettings) -> Result<(), SlsError> {
+    let bad = |what: &str, value: f64, expected: &str| SlsError::InvalidParameter {
+        what: what.into(),
+        value,
+        expected: expected.into(),
+    };
+    if !(s.tolerance > 0.0 && s.tolerance < 1.0) {
+        return Err(bad(
+            "tolerance",
+            s.tolerance,
+            "a number in (0, 1), for example 1e-8",
+        ));
+    }
+    if !(s.verify_tolerance > 0.0) {
+        return Err(bad(
+            "verify_tolerance",
+            s.verify_tolerance,
+            "a number > 0, for example 1e-6",
+        ));
+    }
+    if s.time_limit.is_nan() || s.time_limit <= 0.0 {
+        return Err(bad("time_limit", s.time_limit, "seconds > 0 (or infinity)"));
+    }
+    if s.max_iter == 0 {
+        return Err(bad("max_iter", 0.0, "an integer >= 1"));
+    }
+    Ok(())
+}
+
+/// Explain an infeasible problem: is it the horizon, or a constraint (and by how much)?
+fn diagnose_infeasible(
+    problem: &SynthesisProblem,
+    settings: &SolverSettings,
+) -> Result<String, SlsError> {
+    // 1. Without constraints, is any FIR response of this horizon achievable?
+    let n = problem.system.n();
+    let free = SynthesisProblem {
+        constraints: vec![],
+        objective: Objective::L1(Block::phi_xe(n, problem.system.m(), problem.system.p())),
+        ..problem.clone()
+    };
+    let raw = solve_structured(
+        &free.system,
+        free.horizon,
+        free.feedthrough,
+        &to_program(&free),
+        settings,
+    )?;
+    if raw.status == SynthesisStatus::Infeasible {
+        return Ok(format!(
+            "no FIR system response of horizon T = {} exists for this (A, B, C): the closed loop cannot be driven to zero in {} steps; increase the horizon (an FIR response needs T at least the controllability plus observability indices, at most 2n = {}), and check that (A, B) is controllable and (A, C) observable",
+            problem.horizon,
+            problem.horizon,
+            2 * n
+        ));
+    }
+    // 2. Which constraint cannot be met? Minimise each left-hand side on its own.
+    let mut msgs = Vec::new();
+    for c in &problem.constraints {
+        let sub = SynthesisProblem {
+            constraints: vec![],
+            objective: Objective::L1Sum {
+                terms: c.terms.clone(),
+                constant: c.constant,
+            },
+            ..problem.clone()
+        };
+        let raw = solve_structured(
+            &sub.system,
+            sub.horizon,
+            sub.feedthrough,
+            &to_program(&sub),
+            settings,
+        )?;
+        if let Some(r) = &raw.response {
+            let best = evaluate_objective(&sub.objective, r);
+            if best > c.bound {
+                msgs.push(format!(
+                    "constraint '{}' needs its left-hand side <= {:.6} but the smallest value any controller achieves at T = {} is {:.6}",
+                    c.name, c.bound, problem.horizon, best
+                ));
+            }
+        }
+    }
+    if msgs.is_empty() {
+        Ok("each constraint can be met on its own, but not all of them together; relax one of the bounds".into())
+    } else {
+        Ok(msgs.join("; "))
+    }
+}
+
+/// Result of [`minimize_ratio`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RatioSolution {
+    /// How the solve ended (verified).
+    pub status: SynthesisStatus,
+    /// The minimal ratio, recomputed from the response.
+    pub value: f64,
+    /// The minimiser.
+    pub response: Option<FirResponse>,
+    /// Solver diagnostics.
+    pub diagnostics: SolveDiagnostics,
+}
+
+/// Linear-fractional synthesis: minimise
+/// `(sum_k a_k ||A_k||_L1 + a_0) / (b_0 - sum_k b_k ||B_k||_L1)` over achievable FIR responses
+/// subject to `constraints`, assuming the denominator is positive on the feasible set (points
+/// where it is not are excluded).
+///
+/// Charnes–Cooper: with `sigma = 1 / denominator` and `Phi' = sigma Phi`, this is the LP
+/// `min sum a_k ||A_k Phi'|| + a_0 sigma` s.t. `Phi'` achievable with affine constants scaled by
+/// `sigma`, `b_0 sigma - sum b_k ||B_k Phi'|| >= 1` and each constraint homogenised.
+#[allow(clippy::too_many_arguments)]
+pub fn minimize_ratio(
+    system: &StateSpace,
+    horizon: usize,
+    feedthrough: bool,
+    numerator: (&[(f64, Block)], f64),
+    denominator: (f64, &[(f64, Block)]),
+    constraints: &[NormConstraint],
+    settings: &SolverSettings,
+) -> Result<RatioSolution, SlsError> {
+    let t0 = Instant::now();
+    let probe = SynthesisProblem {
+        system: system.clone(),
+        horizon,
+        feedthrough,
+        objective: Objective::L1Sum {
+            terms: numerator.0.to_vec(),
+            constant: numerator.1,
+        },
+        constraints: constraints.to_vec(),
+    };
+    probe.validate()?;
+    validate_settings(settings)?;
+    let mut set = NormSet::default();
+    let objective = ProgramObjective::Linear {
+        terms: numerator
+            .0
+            .iter()
+            .map(|(c, b)| (set.index(b), *c))
+            .collect(),
+        sigma_coef: numerator.1,
+    };
+    let mut rows: Vec<EpigraphRow> = constraints
+        .iter()
+        .map(|c| EpigraphRow {
+            terms: c.terms.iter().map(|(w, b)| (set.index(b), *w)).collect(),
+            sigma_coef: c.constant - c.bound,
+            rhs: 0.0,
+        })
+        .collect();
+    // sum b_k tau_k - b_0 sigma <= -1
+    rows.push(EpigraphRow {
+        terms: denominator
+            .1
+            .iter()
+            .map(|(c, b)| (set.index(b), *c))
+            .collect(),
+        sigma_coef: -denominator.0,
+        rhs: -1.0,
+    });
+    let prog = Program {
+        norms: set.0,
+        rows,
+        objective,
+        homogeneous: true,
+    };
+    let raw = solve_structured(system, horizon, feedthrough, &prog, settings)?;
+    let mut status = raw.status;
+    let mut value = f64::NAN;
+    if let Some(r) = &raw.response {
+        let num = evaluate_objective(&probe.objective, r);
+        let den = denominator.0
+            - denominator
+                .1
+                .iter()
+                .map(|(c, b)| c * norms::l1(&r.block_taps(&b.left, &b.right)))
+                .sum::<f64>();
+        value = if den > 0.0 { num / den } else { f64::INFINITY };
+        let res = r.achievability_residuals(system);
+        if res.max() > settings.verify_tolerance * response_scale(r) || den <= 0.0 {
+            status = SynthesisStatus::Inaccurate;
+        }
+        for c in constraints {
+            let rep = evaluate_constraint(c, r);
+            if rep.lhs > c.bound + settings.verify_tolerance * c.bound.abs().max(1.0) {
+                status = SynthesisStatus::Inaccurate;
+            }
+        }
+    }
+    let mut diagnostics = raw.diagnostics;
+    diagnostics.total_seconds = t0.elapsed().as_secs_f64();
+    Ok(RatioSolution {
+        status,
+        value,
+        response: raw.response,
+        diagnostics,
+    })
+}
