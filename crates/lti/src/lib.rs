@@ -13,18 +13,26 @@
 //! the [`Controller`] interface every controller implements, and a closed-loop simulator.
 #![warn(missing_docs)]
 
+pub mod closed_loop;
 pub mod controller;
 pub mod error;
+pub mod lqg;
 pub mod matrix;
 pub mod models;
+pub mod response;
 pub mod riccati;
+pub mod simulate;
 pub mod system;
 
+pub use closed_loop::{closed_loop, closed_loop_spectral_radius, h2_cost, ClosedLoop};
 pub use controller::{Controller, StateSpaceController};
 pub use error::LtiError;
+pub use lqg::{kalman, lqg_current, lqg_predictor, lqr, EstimatorForm, Kalman, Lqg, Lqr};
 pub use matrix::Mat;
 pub use models::{double_integrator, tracking_error_form, InputScaling};
+pub use response::{closed_loop_responses, impulse_response, ClosedLoopResponses};
 pub use riccati::{
     solve_dare, solve_dare_with, solve_dlyap, spectral_radius, DareOptions, DareSolution,
 };
+pub use simulate::{simulate, Trajectory};
 pub use system::StateSpace;
