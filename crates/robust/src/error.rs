@@ -73,6 +73,14 @@ pub enum RobustError {
         /// What would fix it.
         fix: &'static str,
     },
+    /// Two data sets that must share a norm do not.
+    #[error("norm mismatch: expected {expected:?}, got {got:?}; build both with the same Norm")]
+    NormMismatch {
+        /// The norm of the reference data.
+        expected: crate::norm::Norm,
+        /// The norm received.
+        got: crate::norm::Norm,
+    },
     /// The k-d tree could not be built.
     #[error("spatial index could not be built: {detail}")]
     Index {
