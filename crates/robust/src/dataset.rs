@@ -136,7 +136,7 @@ impl ErrorDataset {
                 fix: "give at least one (x, e) pair",
             });
         }
-        if states.len() % n != 0 {
+        if !states.len().is_multiple_of(n) {
             return Err(RobustError::DimensionMismatch {
                 what: "state buffer length (a multiple of n)",
                 expected: states.len().div_ceil(n) * n,

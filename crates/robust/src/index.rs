@@ -139,7 +139,7 @@ impl PointIndex {
                 fix: "give at least one point",
             });
         }
-        if points.len() % dim != 0 {
+        if !points.len().is_multiple_of(dim) {
             return Err(RobustError::DimensionMismatch {
                 what: "flat point buffer length (multiple of dim)",
                 expected: points.len().div_ceil(dim) * dim,
