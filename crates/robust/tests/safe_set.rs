@@ -28,6 +28,7 @@ fn dual(norm: Norm, w: &[f64]) -> f64 {
 ///  * `clamp(w.x, -1, 1) / dual(w)` (piecewise linear, slope <= 1),
 ///  * `dist(x, D) * sign(sin(7 w.x))` (not continuous, but `|g_j(x) - g_j(x_d)| <= ||x - x_d||`
 ///    for every training point `x_d` because `g_j(x_d) = 0`: slope bounded, not Lipschitz),
+///
 /// all divided by `ones_norm` so that `||g(x) - g(x_d)|| <= ||x - x_d||`. For the first two kinds
 /// this holds for any pair of points; for the third only around training points, which is all
 /// Lemma 3.1 asks. So `e` is `S_true`-slope bounded around the data for any radius.
