@@ -405,13 +405,8 @@ pub(crate) fn build(
                         ineq.push(&row, 0.0);
                     }
                 } else {
-                    let mut jj = 0;
-                    for j in 0..pat[i].len() {
-                        let Some(a) = abs_var[k][t][i][j] else {
-                            continue;
-                        };
-                        let expr = &exprs[jj];
-                        jj += 1;
+                    let vars = abs_var[k][t][i].iter().filter_map(|a| *a);
+                    for (a, expr) in vars.zip(&exprs) {
                         let mut plus: Expr = expr.clone();
                         plus.push((a, -1.0));
                         ineq.push(&plus, 0.0);

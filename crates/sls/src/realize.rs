@@ -97,8 +97,8 @@ impl Controller for FirController {
         let ys = k % slots;
         self.y[ys * p..(ys + 1) * p].copy_from_slice(y);
         // u_k = D y_k + sum_t Phi_uw(t) beta_{k+1-t} + Phi_ue(t) y_{k-t}
-        for i in 0..m {
-            u[i] = (0..p).map(|j| self.d[i * p + j] * y[j]).sum();
+        for (i, ui) in u.iter_mut().enumerate().take(m) {
+            *ui = (0..p).map(|j| self.d[i * p + j] * y[j]).sum();
         }
         for t in 1..=t_max.min(k + 1) {
             // beta_{k+1-t} exists (nonzero) only for k + 1 - t >= 1.

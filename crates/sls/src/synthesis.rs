@@ -452,14 +452,14 @@ fn validate_settings(s: &SolverSettings) -> Result<(), SlsError> {
         value,
         expected: expected.into(),
     };
-    if !(s.tolerance > 0.0 && s.tolerance < 1.0) {
+    if s.tolerance.is_nan() || s.tolerance <= 0.0 || s.tolerance >= 1.0 {
         return Err(bad(
             "tolerance",
             s.tolerance,
             "a number in (0, 1), for example 1e-8",
         ));
     }
-    if !(s.verify_tolerance > 0.0) {
+    if s.verify_tolerance.is_nan() || s.verify_tolerance <= 0.0 {
         return Err(bad(
             "verify_tolerance",
             s.verify_tolerance,

@@ -117,3 +117,52 @@ fn state_space_order_and_feedthrough() {
     assert_eq!(ss.order(), (sys.n() + sys.p()) * 12);
     assert_eq!(ss.dk.to_dense(), resp.phi_ue[0]);
 }
+
+#[test]
+fn structure_reduction_gives_the_full_problem_optimum() {
+    // The full (unreduced) formulation is an independent path to the same optimum.
+    let sys = paper_waypoint();
+    for l1 in [true, false] {
+        let prob = nominal(&sys, 30, false, l1);
+        let fast = synthesize(&prob, &SolverSettings::default()).unwrap();
+        let slow = synthesize(
+            &prob,
+            &SolverSettings {
+                exploit_structure: false,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(fast.diagnostics.identical_subsystems, 2);
+        assert_eq!(slow.diagnostics.identical_subsystems, 1);
+        let rel = (fast.objective - slow.objective).abs() / slow.objective;
+        assert!(
+            rel < 1e-7,
+            "l1={l1}: {} vs {}",
+            fast.objective,
+            slow.objective
+        );
+    }
+    // A plant whose axes differ is not reduced.
+    let mut a = sys.a().clone();
+    a[(2, 3)] = 0.2;
+    let other =
+        StateSpace::new(a, sys.b().clone(), sys.c().clone(), Some(sys.h().clone())).unwrap();
+    let r = synthesize(
+        &nominal(&other, 30, false, true),
+        &SolverSettings::default(),
+    )
+    .unwrap();
+    assert_eq!(r.diagnostics.identical_subsystems, 1);
+    assert!(r.status.is_optimal());
+}
+
+#[test]
+fn too_short_horizon_is_a_typed_infeasible_status_with_a_diagnosis() {
+    let sys = paper_waypoint();
+    let r = synthesize(&nominal(&sys, 1, false, true), &SolverSettings::default()).unwrap();
+    assert_eq!(r.status, sightline_sls::SynthesisStatus::Infeasible);
+    assert!(r.response.is_none());
+    let d = r.diagnosis.unwrap();
+    assert!(d.contains("increase the horizon"), "{d}");
+}
