@@ -79,7 +79,11 @@ pub struct Kalman {
 /// `e ~ (0, V)` (`p x p`, PD), by duality.
 ///
 /// Errors: shapes, definiteness, and [`LtiError::NoStabilizingSolution`] when `(A, C)` is not
-/// detectable or a unit-circle mode of `A` is not excited by `H S_w H'`.
+/// detectable or a unit-circle mode of `A` is not excited by `H S_w H'`. The latter is the case
+/// of the waypoint tracking-error form ([`crate::tracking_error_form`], `H = -C^T`) of the double
+/// integrator: the noise moves positions only, so the velocity modes (at 1) are never excited and
+/// the Riccati limit filter is only marginally stable. A classical LQG baseline for that plant
+/// needs some process noise on the velocities too (for example `H = I` with a small `S_w`).
 pub fn kalman(sys: &StateSpace, sw: &Mat, v: &Mat) -> Result<Kalman, LtiError> {
     let (a, c, h) = (sys.a(), sys.c(), sys.h());
     check_symmetric("S_w", sw, sys.nw(), false)?;
@@ -87,7 +91,11 @@ pub fn kalman(sys: &StateSpace, sw: &Mat, v: &Mat) -> Result<Kalman, LtiError> {
     let w = crate::riccati::symmetrize(&(h * sw * h.transpose()));
     let dare = solve_dare(&a.transpose(), &c.transpose(), &w, v).map_err(|e| match e {
         LtiError::NoStabilizingSolution { reason } => LtiError::NoStabilizingSolution {
-            reason: format!("Kalman filter (dual DARE with A', C', H S_w H', V): {reason}"),
+            reason: format!(
+                "Kalman filter: in filter terms (A, C) must be detectable and every mode of A on the \
+                 unit circle must be excited by the process noise H S_w H' (the dual DARE with A', C', \
+                 H S_w H', V reported: {reason})"
+            ),
         },
         other => other,
     })?;
@@ -409,6 +417,24 @@ mod tests {
     }
 
     #[test]
+    fn lqg_serde_round_trip() {
+        let (sys, q, r, sw, v) = di_problem();
+        let g = lqg_current(&sys, &q, &r, &sw, &v).unwrap();
+        // Exact equality needs serde_json's `float_roundtrip` feature (enabled in
+        // dev-dependencies): the default float parser may be off by one ulp.
+        let json = serde_json::to_string(&g).unwrap();
+        let back: Lqg = serde_json::from_str(&json).unwrap();
+        assert_eq!(back.form, g.form);
+        assert_eq!(back.lqr, g.lqr);
+        assert_eq!(back.kalman, g.kalman);
+        let (c0, c1) = (g.controller(), back.controller());
+        assert_eq!(
+            (&c0.ak, &c0.bk, &c0.ck, &c0.dk),
+            (&c1.ak, &c1.bk, &c1.ck, &c1.dk)
+        );
+    }
+
+    #[test]
     fn kalman_rejects_undetectable_and_bad_noise() {
         // Velocity-only measurement of a double integrator: the position mode is undetectable.
         let a = Mat::from_row_slice(2, 2, &[1.0, 0.1, 0.0, 1.0]);
@@ -421,6 +447,11 @@ mod tests {
             "{e}"
         );
         let sys = double_integrator(1, 0.1, InputScaling::Unit).unwrap();
+        // Tracking-error form: H = -C^T excites positions only, velocities (eigenvalue 1) are
+        // never excited, so no stabilising filter exists.
+        let te = crate::models::tracking_error_form(&sys).unwrap();
+        let e = kalman(&te, &Mat::identity(1, 1), &Mat::identity(1, 1)).unwrap_err();
+        assert!(matches!(e, LtiError::NoStabilizingSolution { .. }), "{e}");
         let e = kalman(&sys, &Mat::identity(2, 2), &Mat::zeros(1, 1)).unwrap_err();
         assert!(matches!(e, LtiError::NotPositive { ref what, .. } if what == "V"));
         let e = kalman(&sys, &Mat::identity(3, 3), &Mat::identity(1, 1)).unwrap_err();

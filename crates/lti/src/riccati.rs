@@ -541,6 +541,37 @@ mod tests {
         }
     }
 
+    /// Independent algorithm: the Riccati difference equation (value iteration)
+    /// `P_{j+1} = A'P_jA - A'P_jB (R + B'P_jB)^{-1} B'P_jA + Q` from `P_0 = 0` converges to the
+    /// stabilising solution for stabilisable `(A, B)` and `Q > 0`.
+    #[test]
+    fn matches_riccati_value_iteration() {
+        let mut rng = ChaCha8Rng::seed_from_u64(77);
+        for trial in 0..8 {
+            let n = 2 + trial % 4;
+            let a = random_mat(&mut rng, n, n, 1.0);
+            let b = random_mat(&mut rng, n, 1 + trial % 2, 1.0);
+            let q = Mat::identity(n, n);
+            let r = Mat::identity(b.ncols(), b.ncols());
+            let s = solve_dare(&a, &b, &q, &r).unwrap();
+            let mut p = Mat::zeros(n, n);
+            for _ in 0..5000 {
+                let inv = (&r + b.transpose() * &p * &b).try_inverse().unwrap();
+                let next = a.transpose() * &p * &a
+                    - a.transpose() * &p * &b * inv * b.transpose() * &p * &a
+                    + &q;
+                let done = (&next - &p).norm() <= 1e-15 * next.norm();
+                p = next;
+                if done {
+                    break;
+                }
+            }
+            // Value iteration converges linearly at rate rho(A - BK)^2; stopped at 1e-15
+            // relative change, 1e-9 relative agreement is conservative.
+            assert!((&s.p - &p).norm() <= 1e-9 * p.norm(), "trial {trial}");
+        }
+    }
+
     #[test]
     fn no_stabilizing_solution_cases() {
         // Unstabilisable: unstable A, B = 0.
