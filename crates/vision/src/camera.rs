@@ -160,6 +160,10 @@ pub struct BlurryCircleCamera {
     u: Vec<f64>,
     /// Row centres `v_i` (decreasing: row 0 is the top).
     v: Vec<f64>,
+    /// Column grid `u_j = u0 + j du` as `(u0, du)`.
+    col_grid: (f64, f64),
+    /// Row grid `v_i = v0 + i dv` as `(v0, dv)`, `dv < 0`.
+    row_grid: (f64, f64),
     /// `1 / (2 sigma^2)`.
     inv_two_sigma_sq: f64,
 }
@@ -196,6 +200,8 @@ impl BlurryCircleCamera {
             config,
             u,
             v,
+            col_grid: (x0 + 0.5 * dx, dx),
+            row_grid: (y1 - 0.5 * dy, -dy),
             inv_two_sigma_sq,
         })
     }
@@ -241,15 +247,11 @@ impl BlurryCircleCamera {
         check_len("gx (camera width)", self.config.width, gx.len())?;
         check_len("gy (camera height)", self.config.height, gy.len())?;
         let c = self.inv_two_sigma_sq;
-        for (g, &u) in gx.iter_mut().zip(&self.u) {
-            let d = u - px;
-            *g = (-d * d * c).exp();
-        }
+        let (u0, du) = self.col_grid;
+        gaussian_on_grid(u0, du, gx.len(), px, c, 1.0, |j, g| gx[j] = g);
+        let (v0, dv) = self.row_grid;
         let a = self.config.intensity;
-        for (g, &v) in gy.iter_mut().zip(&self.v) {
-            let d = v - py;
-            *g = a * (-d * d * c).exp();
-        }
+        gaussian_on_grid(v0, dv, gy.len(), py, c, a, |i, g| gy[i] = g);
         Ok(())
     }
 }
@@ -268,7 +270,10 @@ impl Camera for BlurryCircleCamera {
     }
 
     /// Renders `I = g_y g_x^T (+ noise)` without allocating: `g_x` is written into row 0 of
-    /// `out` and every other row is a scaled copy of it; row 0 is scaled last. Noise (if any) is
+    /// `out` and every other row is a scaled copy of it; row 0 is scaled last. The factors come
+    /// from an exponential recurrence (8 `exp` calls per image, see the private
+    /// `gaussian_on_grid`), identical to [`BlurryCircleCamera::separable_factors`], so every
+    /// pixel is `fl32(fl32(gy[i]) * fl32(gx[j]))`. Noise (if any) is
     /// drawn pixel by pixel in storage order, two normals per pair of pixels.
     fn render(
         &self,
@@ -286,22 +291,31 @@ impl Camera for BlurryCircleCamera {
             });
         }
         let c = self.inv_two_sigma_sq;
-        let a = self.config.intensity;
-        let (row0, rest) = out.split_at_mut(w);
-        for (g, &u) in row0.iter_mut().zip(&self.u) {
-            let d = u - px;
-            *g = (-d * d * c).exp() as f32;
-        }
-        for (row, &v) in rest.chunks_exact_mut(w).zip(&self.v[1..]) {
-            let d = v - py;
-            let gy = (a * (-d * d * c).exp()) as f32;
-            for (o, &g) in row.iter_mut().zip(row0.iter()) {
-                *o = gy * g;
-            }
-        }
-        let d = self.v[0] - py;
-        let gy0 = (a * (-d * d * c).exp()) as f32;
-        for o in row0.iter_mut() {
+        let (u0, du) = self.col_grid;
+        gaussian_on_grid(u0, du, w, px, c, 1.0, |j, g| out[j] = g as f32);
+        // Rows in the order the recurrence visits them; row 0 holds g_x, so it is scaled last.
+        let (v0, dv) = self.row_grid;
+        let mut gy0 = 0.0f32;
+        gaussian_on_grid(
+            v0,
+            dv,
+            self.config.height,
+            py,
+            c,
+            self.config.intensity,
+            |i, g| {
+                let g = g as f32;
+                if i == 0 {
+                    gy0 = g;
+                } else {
+                    let (row0, rest) = out.split_at_mut(w);
+                    for (o, &x) in rest[(i - 1) * w..i * w].iter_mut().zip(row0.iter()) {
+                        *o = g * x;
+                    }
+                }
+            },
+        );
+        for o in out[..w].iter_mut() {
             *o *= gy0;
         }
         if let Some(rng) = noise_rng {
@@ -310,6 +324,48 @@ impl Camera for BlurryCircleCamera {
             }
         }
         Ok(())
+    }
+}
+
+/// Samples `g_j = scale * exp(-c (t_j - p)^2)` on the uniform grid `t_j = t0 + j h`,
+/// `j = 0 .. n`, calling `emit(j, g_j)` once per `j` (in the order visited, not increasing `j`).
+///
+/// Uses 4 exponentials instead of `n`: starting from the grid point `j*` nearest to `p`
+/// (clamped to the grid), the ratio of neighbours `g_{j+1} / g_j = exp(-c (2 d_j h + h^2))`
+/// (`d_j = t_j - p`) itself changes by the constant factor `exp(-2 c h^2)` per step, and
+/// likewise downwards. Walking away from `j*` the values only decrease (every ratio is `<= 1`),
+/// so nothing overflows and a value underflows only where the exact value is below the `f64`
+/// range. After `k` steps the relative error is at most about `(k + k^2 / 2)` ulps of `f64`
+/// (`< 5e-13` for `k < 64`), far below `f32` pixel resolution.
+#[inline]
+fn gaussian_on_grid(
+    t0: f64,
+    h: f64,
+    n: usize,
+    p: f64,
+    c: f64,
+    scale: f64,
+    mut emit: impl FnMut(usize, f64),
+) {
+    if n == 0 {
+        return;
+    }
+    let js = ((p - t0) / h).round().clamp(0.0, (n - 1) as f64) as usize;
+    let d = t0 + js as f64 * h - p;
+    let g_star = scale * (-c * d * d).exp();
+    let q = (-2.0 * c * h * h).exp();
+    emit(js, g_star);
+    let (mut g, mut r) = (g_star, (-c * (2.0 * d * h + h * h)).exp());
+    for j in js + 1..n {
+        g *= r;
+        r *= q;
+        emit(j, g);
+    }
+    let (mut g, mut s) = (g_star, (-c * (h * h - 2.0 * d * h)).exp());
+    for j in (0..js).rev() {
+        g *= s;
+        s *= q;
+        emit(j, g);
     }
 }
 
@@ -394,12 +450,20 @@ mod tests {
         for config in configs {
             let cam = camera(config);
             let mut out = vec![0.0f32; cam.image_len()];
-            for &(px, py) in &[(0.0, 0.0), (0.37, -1.21), (1.9, 1.2), (-3.0, 5.0)] {
+            for &(px, py) in &[
+                (0.0, 0.0),
+                (0.37, -1.21),
+                (1.9, 1.2),
+                (-3.0, 5.0),
+                (2.3, -0.1),
+                (40.0, -90.0),
+            ] {
                 cam.render(&[px, py], None, &mut out).unwrap();
                 let reference = direct(&config, px, py);
                 for (k, (&got, &want)) in out.iter().zip(&reference).enumerate() {
                     // Each pixel is fl32(fl32(gx) * fl32(gy)): three f32 roundings (relative
-                    // 2^-24 each) on top of f64 exps (negligible), so |err| <= 3 * 2^-24 |I|
+                    // 2^-24 each) on top of f64 factors accurate to ~1e-12 (recurrence, see
+                    // separable_factors_reproduce_image), so |err| <= 3 * 2^-24 |I|
                     // < 2 * f32::EPSILON |I|; the absolute term covers f32 underflow to
                     // subnormals or zero for far-away pixels.
                     let tol = 2.0 * f32::EPSILON as f64 * want.abs() + 1e-37;
@@ -425,9 +489,10 @@ mod tests {
                 let want = reference[i * 64 + j];
                 // exp(-a) exp(-b) vs exp(-(a + b)): each exponent argument carries a few ulps of
                 // relative rounding, which becomes a relative error of about eps * (a + b) in
-                // the value, plus a few ulps from exp itself and the product.
+                // the value; the product recurrence adds at most (k + k^2 / 2) ulps after k < 64
+                // steps per axis, i.e. < 2 * 2100 ulps over both factors.
                 let arg = -want.ln();
-                let tol = 8.0 * f64::EPSILON * (1.0 + arg) * want.abs() + 1e-300;
+                let tol = (8.0 * (1.0 + arg) + 4200.0) * f64::EPSILON * want.abs() + 1e-300;
                 assert!((gy[i] * gx[j] - want).abs() <= tol, "pixel ({i}, {j})");
             }
         }

@@ -3,6 +3,9 @@
 
 pub mod camera;
 pub mod error;
+mod io;
+pub mod ridge;
 
 pub use camera::{BlurryCircleCamera, Camera, CameraConfig, FieldOfView};
 pub use error::VisionError;
+pub use ridge::{fit_ridge, ridge_solve, LinearMap, RidgeFit, RidgeForm, RidgeSettings};
