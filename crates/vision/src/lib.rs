@@ -5,6 +5,7 @@ pub mod camera;
 pub mod error;
 mod io;
 pub mod ridge;
+pub mod trajectories;
 
 pub use camera::{BlurryCircleCamera, Camera, CameraConfig, FieldOfView};
 pub use error::VisionError;

@@ -32,6 +32,7 @@
 use std::path::Path;
 
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check_len, check_positive, VisionError};
@@ -188,7 +189,8 @@ pub struct LambdaScore {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RidgeSettings {
-    /// Grid of regularisation weights `lambda > 0`. Default: 13 log-spaced values `1e-4 .. 1e2`.
+    /// Grid of regularisation weights `lambda > 0`. Default: 9 log-spaced values `1e-6 .. 1e2`
+    /// (one per decade; noiseless images favour small weights).
     pub lambdas: Vec<f64>,
     /// Primal, dual or automatic. Default [`RidgeForm::Auto`].
     #[serde(default)]
@@ -198,7 +200,7 @@ pub struct RidgeSettings {
 impl Default for RidgeSettings {
     fn default() -> Self {
         Self {
-            lambdas: log_spaced(1e-4, 1e2, 13).unwrap_or_else(|_| vec![1.0]),
+            lambdas: log_spaced(1e-6, 1e2, 9).unwrap_or_else(|_| vec![1.0]),
             form: RidgeForm::Auto,
         }
     }
@@ -293,7 +295,9 @@ impl Solver {
         let form = form.resolve(n, data.image_len);
         let c = centre(data, n);
         let (gram, rhs) = match form {
-            RidgeForm::Dual => (c.zt.tr_mul(&c.zt), None),
+            // `transpose() * ` goes through nalgebra's blocked gemm (matrixmultiply);
+            // `tr_mul` is a dot product per entry and about 15x slower at this size.
+            RidgeForm::Dual => (c.zt.transpose() * &c.zt, None),
             _ => (&c.zt * c.zt.transpose(), Some(&c.zt * &c.yc)),
         };
         Ok(Self { form, c, gram, rhs })
@@ -387,14 +391,21 @@ pub fn fit_ridge(
     let zvt = centred_by(validation.images, pix, &solver.c.zbar);
     // Dual: cross-Gram (Zv - zbar) Zc^T, Nv x N, shared by the whole grid.
     let cross = match solver.form {
-        RidgeForm::Dual => Some(zvt.tr_mul(&solver.c.zt)),
+        RidgeForm::Dual => Some(zvt.transpose() * &solver.c.zt),
         _ => None,
     };
+    // Each grid point is independent: solve them in parallel, then score and select
+    // sequentially in grid order (so the result does not depend on the thread count).
+    let coefs: Vec<Result<DMatrix<f64>, VisionError>> = settings
+        .lambdas
+        .par_iter()
+        .map(|&lambda| solver.coefficients(lambda))
+        .collect();
     let mut scores = Vec::with_capacity(settings.lambdas.len());
     let mut best: Option<(usize, f64, DMatrix<f64>)> = None;
     let mut pred = vec![0.0; nv * p];
-    for (idx, &lambda) in settings.lambdas.iter().enumerate() {
-        let coef = match solver.coefficients(lambda) {
+    for (idx, (&lambda, coef)) in settings.lambdas.iter().zip(coefs).enumerate() {
+        let coef = match coef {
             Ok(c) => c,
             Err(VisionError::NotPositiveDefinite { .. }) => {
                 scores.push(LambdaScore {
