@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 pub mod camera;
+pub mod dataset;
 pub mod error;
 mod io;
 pub mod ridge;
