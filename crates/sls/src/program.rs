@@ -21,8 +21,10 @@
 //! ```
 //!
 //! The fourth family `Phi_xw(t+1) = Phi_xw(t) A + Phi_xe(t) C` is implied (its residual `R_t`
-//! obeys `R_t = A R_{t-1}`, `R_0 = 0`), so it is left out: redundant equality rows only slow the
-//! interior-point method down. It is still checked after every solve.
+//! obeys `R_t = A R_{t-1}`, `R_0 = 0`, in exact arithmetic), so it is left out: redundant
+//! equality rows only slow the interior-point method down. It is still checked after every
+//! solve; since solver errors in the other families reach it through powers of `A`, a solve
+//! whose check fails is repeated with the family imposed (`Program::redundant`).
 //!
 //! L1 norms are chained tap by tap instead of one long row over all taps:
 //! `s_{t,i} >= s_{t-1,i} + sum_j a_{t,i,j}`, `a_{t,i,j} >= ±(L Phi(t) R)_ij`, `s_{T,i} <= tau`;
@@ -137,6 +139,12 @@ pub(crate) struct Program {
     pub norms: Vec<Block>,
     pub rows: Vec<EpigraphRow>,
     pub objective: ProgramObjective,
+    /// Also impose the implied family `Phi_xw(t+1) = Phi_xw(t) A + Phi_xe(t) C`. It is redundant
+    /// in exact arithmetic, but its residual is the sum of the other families' residuals
+    /// propagated by powers of `A`; for marginally stable or unstable `A` and long horizons
+    /// that amplification can exceed the verification tolerance, and imposing it directly fixes
+    /// that (at some cost in speed).
+    pub redundant: bool,
     /// Charnes–Cooper form: all affine constants (the `I` in `Phi_xw(1) = I`) are multiplied by
     /// a variable `sigma >= 0`.
     pub homogeneous: bool,
@@ -350,23 +358,25 @@ pub(crate) fn build(
                 }
             }
         }
-        // Phi_uw(t+1) = Phi_uw(t) A + Phi_ue(t) C.
-        for i in 0..m {
+        // Phi_uw(t+1) = Phi_uw(t) A + Phi_ue(t) C (full-response rows n..n+m); with
+        // `redundant`, also Phi_xw(t+1) = Phi_xw(t) A + Phi_xe(t) C (rows 0..n).
+        let first_row = if prog.redundant { 0 } else { n };
+        for a_row in first_row..n + m {
             for j in 0..n {
                 let mut e: Expr = Vec::new();
-                if let Some(x) = nxt(n + i, j) {
+                if let Some(x) = nxt(a_row, j) {
                     e.push((x, 1.0));
                 }
                 for l in 0..n {
                     let c = a_mat[(l, j)];
                     if c != 0.0 {
-                        e.push((v(t, n + i, l).expect("tap exists"), -c));
+                        e.push((v(t, a_row, l).expect("tap exists"), -c));
                     }
                 }
                 for l in 0..p {
                     let c = c_mat[(l, j)];
                     if c != 0.0 {
-                        e.push((v(t, n + i, n + l).expect("tap exists"), -c));
+                        e.push((v(t, a_row, n + l).expect("tap exists"), -c));
                     }
                 }
                 if !e.is_empty() {

@@ -92,8 +92,13 @@ pub struct SolveDiagnostics {
     pub nonzeros: usize,
     /// Identical independent subsystems found (the program was solved for one of them).
     pub identical_subsystems: usize,
-    /// The first solve (without iterative refinement) did not succeed and was repeated with it.
-    pub retried_with_refinement: bool,
+    /// Solver runs needed (see the retry policy of the synthesis module: refinement, redundant
+    /// achievability rows).
+    pub attempts: u32,
+    /// The final run imposed the redundant achievability family.
+    pub redundant_rows: bool,
+    /// The final run used iterative refinement.
+    pub iterative_refinement: bool,
     /// Objective value reported by the solver (compare with the recomputed one).
     pub solver_objective: f64,
     /// Clarabel's primal residual.
@@ -175,12 +180,14 @@ impl NormSet {
     }
 }
 
-fn solve_program(
+/// One Clarabel solve of `prog`.
+fn solve_once(
     sys: &StateSpace,
     horizon: usize,
     feedthrough: bool,
     prog: &Program,
     settings: &SolverSettings,
+    refine: bool,
 ) -> Result<RawSolve, SlsError> {
     let t0 = Instant::now();
     let data = program::build(sys, horizon, feedthrough, prog);
@@ -190,34 +197,20 @@ fn solve_program(
         SupportedConeT::NonnegativeConeT(data.n_ineq),
     ];
     let tol = settings.tolerance;
-    let run = |refine: bool| -> Result<DefaultSolver<f64>, SlsError> {
-        let csettings = DefaultSettingsBuilder::default()
-            .verbose(settings.verbose)
-            .max_iter(settings.max_iter)
-            .time_limit(settings.time_limit)
-            .tol_feas(tol)
-            .tol_gap_abs(tol)
-            .tol_gap_rel(tol)
-            .max_threads(1)
-            .iterative_refinement_enable(refine)
-            .build()
-            .map_err(|e| SlsError::Solver(e.to_string()))?;
-        let mut solver = DefaultSolver::new(&data.p, &data.q, &data.a, &data.b, &cones, csettings)
-            .map_err(|e| SlsError::Solver(format!("{e:?}")))?;
-        solver.solve();
-        Ok(solver)
-    };
-    // Iterative refinement of the KKT solves costs more than half of the time on these banded
-    // programs and is rarely needed; the first attempt runs without it, and any outcome other
-    // than `Solved` is retried with it (the response is verified independently afterwards).
-    let mut solver = run(settings.iterative_refinement)?;
-    let mut retried = false;
-    if !settings.iterative_refinement && solver.solution.status != SolverStatus::Solved {
-        let first = solver.solution.solve_time;
-        solver = run(true)?;
-        solver.solution.solve_time += first;
-        retried = true;
-    }
+    let csettings = DefaultSettingsBuilder::default()
+        .verbose(settings.verbose)
+        .max_iter(settings.max_iter)
+        .time_limit(settings.time_limit)
+        .tol_feas(tol)
+        .tol_gap_abs(tol)
+        .tol_gap_rel(tol)
+        .max_threads(1)
+        .iterative_refinement_enable(refine)
+        .build()
+        .map_err(|e| SlsError::Solver(e.to_string()))?;
+    let mut solver = DefaultSolver::new(&data.p, &data.q, &data.a, &data.b, &cones, csettings)
+        .map_err(|e| SlsError::Solver(format!("{e:?}")))?;
+    solver.solve();
     let sol = &solver.solution;
     let status = map_status(sol.status);
     let scale = match data.sigma {
@@ -240,7 +233,9 @@ fn solve_program(
         inequality_rows: data.n_ineq,
         nonzeros: data.a.nzval.len(),
         identical_subsystems: 1,
-        retried_with_refinement: retried,
+        attempts: 1,
+        redundant_rows: prog.redundant,
+        iterative_refinement: refine,
         solver_objective: sol.obj_val,
         primal_residual: sol.r_prim,
         dual_residual: sol.r_dual,
@@ -250,6 +245,59 @@ fn solve_program(
         response,
         diagnostics,
     })
+}
+
+/// Solve `prog`, retrying when the first attempt is not clean.
+///
+/// Iterative refinement of the KKT solves costs more than half of the time on these banded
+/// programs and is rarely needed, so the first attempt runs without it (unless the settings ask
+/// for it). An attempt that does not end `Solved` is repeated with refinement; one whose
+/// response fails the achievability check is repeated with the redundant family imposed
+/// ([`Program::redundant`]). Times and iterations add up over attempts.
+fn solve_program(
+    sys: &StateSpace,
+    horizon: usize,
+    feedthrough: bool,
+    prog: &Program,
+    settings: &SolverSettings,
+) -> Result<RawSolve, SlsError> {
+    let mut raw = solve_once(
+        sys,
+        horizon,
+        feedthrough,
+        prog,
+        settings,
+        settings.iterative_refinement,
+    )?;
+    let accumulate = |raw: &mut RawSolve, next: RawSolve| {
+        let d = &raw.diagnostics;
+        let (secs, setup, iters, attempts) =
+            (d.solver_seconds, d.setup_seconds, d.iterations, d.attempts);
+        *raw = next;
+        raw.diagnostics.solver_seconds += secs;
+        raw.diagnostics.setup_seconds += setup;
+        raw.diagnostics.iterations += iters;
+        raw.diagnostics.attempts += attempts;
+    };
+    if raw.status != SynthesisStatus::Optimal
+        && raw.status != SynthesisStatus::Infeasible
+        && !settings.iterative_refinement
+    {
+        let next = solve_once(sys, horizon, feedthrough, prog, settings, true)?;
+        accumulate(&mut raw, next);
+    }
+    let bad_residual = |raw: &RawSolve| {
+        raw.response.as_ref().is_some_and(|r| {
+            r.achievability_residuals(sys).max() > settings.verify_tolerance * response_scale(r)
+        })
+    };
+    if !prog.redundant && bad_residual(&raw) {
+        let mut full = prog.clone();
+        full.redundant = true;
+        let next = solve_once(sys, horizon, feedthrough, &full, settings, true)?;
+        accumulate(&mut raw, next);
+    }
+    Ok(raw)
 }
 
 /// Solve with structure exploitation: `blocks` lists every block the program uses (in the
@@ -413,6 +461,7 @@ fn to_program(problem: &SynthesisProblem) -> Program {
         rows,
         objective,
         homogeneous: false,
+        redundant: false,
     }
 }
 
@@ -613,6 +662,7 @@ pub fn minimize_ratio(
         rows,
         objective,
         homogeneous: true,
+        redundant: false,
     };
     let raw = solve_structured(system, horizon, feedthrough, &prog, settings)?;
     let mut status = raw.status;
