@@ -26,8 +26,10 @@
 //!    trajectory and bounds the errors by `gamma = (S ||xhat - x_d|| + R0)/(1 - S ||Phi_xe||)`
 //!    (eq. 10 as derived; the paper prints it without the factor `S`, see [`certificate`]).
 //!
-//! The robust synthesis (the gamma search of Section 4.3) lives in the module `synthesis`,
-//! added separately.
+//! 5. **Robust synthesis** ([`synthesis`], Section 4.3): the waypoint program with its search
+//!    over `gamma`, and the nominal comparison controllers.
+//! 6. **Necessity** ([`necessity`], Section 4.4): the double-integrator example where the
+//!    robustness condition is also necessary.
 //!
 //! Randomness is explicit (`seed` fields) and parallel work (rayon) gives bit-identical results
 //! for any thread count.
@@ -37,8 +39,10 @@ pub mod certificate;
 pub mod dataset;
 pub mod error;
 pub mod index;
+pub mod necessity;
 pub mod norm;
 pub mod safe_set;
+pub mod synthesis;
 pub mod slope;
 
 pub use certificate::{certify, Certificate, CertificateInputs, NominalCloseness, Verdict};

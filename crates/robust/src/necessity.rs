@@ -1,0 +1,1 @@
+//! Section 4.4: necessity of the robustness condition (under construction).

@@ -1,0 +1,1 @@
+//! Section 4.3: robust waypoint-tracking synthesis (under construction).
