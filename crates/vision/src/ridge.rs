@@ -16,7 +16,8 @@
 //! ```
 //!
 //! the two being equal by the push-through identity `(Zc^T Zc + lambda I) Zc^T = Zc^T (Zc Zc^T + lambda I)`.
-//! [`RidgeForm::Auto`] picks the smaller system (dual when `N < P`); both are solved by Cholesky.
+//! [`RidgeForm::Auto`] picks the smaller system (dual when `N < P`); both are solved by a blocked
+//! Cholesky factorisation whose trailing updates run in nalgebra's `gemm`.
 //! Validation predictions need no weights in the dual form: `Yv_hat = ybar + (Zv - 1 zbar^T) Zc^T alpha`
 //! with `alpha = (Zc Zc^T + lambda I)^{-1} Yc`, so one cross-Gram matrix serves the whole grid.
 //!
@@ -35,6 +36,7 @@ use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::cholesky::{cholesky_lower_in_place, cholesky_solve_in_place};
 use crate::error::{check_len, check_positive, VisionError};
 use crate::io::write_atomically;
 
@@ -305,17 +307,17 @@ impl Solver {
 
     /// Dual: `alpha` (N x p). Primal: `W^T` (P x p).
     fn coefficients(&self, lambda: f64) -> Result<DMatrix<f64>, VisionError> {
-        let chol =
-            shifted(&self.gram, lambda)
-                .cholesky()
-                .ok_or(VisionError::NotPositiveDefinite {
-                    form: self.form.name(),
-                    lambda,
-                })?;
-        Ok(match &self.rhs {
-            None => chol.solve(&self.c.yc),
-            Some(rhs) => chol.solve(rhs),
-        })
+        let mut factor = shifted(&self.gram, lambda);
+        cholesky_lower_in_place(&mut factor).map_err(|_| VisionError::NotPositiveDefinite {
+            form: self.form.name(),
+            lambda,
+        })?;
+        let mut x = match &self.rhs {
+            None => self.c.yc.clone(),
+            Some(rhs) => rhs.clone(),
+        };
+        cholesky_solve_in_place(&factor, &mut x);
+        Ok(x)
     }
 
     fn weights(&self, lambda: f64, coef: &DMatrix<f64>) -> RidgeWeights {

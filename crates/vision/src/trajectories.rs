@@ -1,7 +1,8 @@
 //! Training, validation and hold-out trajectories of the 2D double integrator (Section 5).
 //!
-//! The plant is two decoupled double integrators with `dt = 0.1` (eq. (21) of the paper, per
-//! axis `A = [[1, dt], [0, 1]]`, `B = [0; 1]`), state `x = [p1, v1, p2, v2]`, input `u = [u1, u2]`:
+//! The plant is two decoupled double integrators with `dt = 0.1` (the paper's `eq:double_int`:
+//! per axis `A = [[1, dt], [0, 1]]`, `B = [0; 1]`), state `x = [p1, v1, p2, v2]`, input
+//! `u = [u1, u2]`:
 //!
 //! ```text
 //! x_{k+1} = A x_k + B u_k,     C x = [p1, p2]   (positions),
@@ -40,7 +41,7 @@ pub const INPUT_DIM: usize = 2;
 pub const POSITION_DIM: usize = 2;
 
 /// `(A, B)` of the 2D double integrator with time step `dt`: block-diagonal, per axis
-/// `A = [[1, dt], [0, 1]]`, `B = [0; 1]` (the paper's eq. (21)), state `[p1, v1, p2, v2]`.
+/// `A = [[1, dt], [0, 1]]`, `B = [0; 1]` (the paper's `eq:double_int`), state `[p1, v1, p2, v2]`.
 pub fn double_integrator_2d(dt: f64) -> Result<(DMatrix<f64>, DMatrix<f64>), VisionError> {
     check_positive("double integrator dt", dt)?;
     let mut a = DMatrix::identity(STATE_DIM, STATE_DIM);
