@@ -53,7 +53,7 @@ fn main() -> Result<(), ReportError> {
             .map(|(_, &ei)| ei)
             .fold(f64::NEG_INFINITY, f64::max);
         if m.is_finite() {
-            bx.push(lo + width / 2.0);
+            bx.push(lo + width); // the bin's maximum is bounded by the bound at its right edge
             by.push(m);
         }
     }
@@ -63,7 +63,7 @@ fn main() -> Result<(), ReportError> {
         y: e.clone(),
     }];
     let lines = [
-        LineSeries::new("max per bin", bx, by).with_markers(),
+        LineSeries::new("max per bin (at bin edge)", bx, by).with_markers(),
         LineSeries::new("bound R0 + S·d (Lemma 3.1)", vec![0.0, 0.6], vec![r0, r0 + slope * 0.6])
             .dashed(),
     ];

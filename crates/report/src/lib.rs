@@ -20,6 +20,7 @@ mod error;
 pub mod manifest;
 pub mod plot;
 pub mod table;
+mod text_raster;
 
 pub use atomic::{write_atomic, OutputDir, MANIFEST_FILE};
 pub use csv::{read_csv, write_csv, CsvData};

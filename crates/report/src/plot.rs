@@ -16,6 +16,7 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use plotters::coord::combinators::BindKeyPoints;
 use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -25,6 +26,7 @@ use plotters::style::{register_font, FontStyle};
 use serde::{Deserialize, Serialize};
 
 use crate::atomic::{render_atomic, with_suffix, write_atomic};
+use crate::text_raster::{faces_available, TextRaster};
 use crate::ReportError;
 
 /// Width of every figure in pixels.
@@ -68,7 +70,12 @@ fn ensure_fonts() -> Result<(), ReportError> {
         }
         Ok(())
     });
-    r.map_err(|name| ReportError::Font { name })
+    r.map_err(|name| ReportError::Font { name })?;
+    if faces_available() {
+        Ok(())
+    } else {
+        Err(ReportError::Font { name: "DejaVu Sans" })
+    }
 }
 
 /// Median and quartiles of many runs over a common `x` axis (one band of [`band_plot`]).
@@ -521,7 +528,7 @@ impl<'a> Figure<'a> {
         let png = with_suffix(stem, "png")?;
         let svg = with_suffix(stem, "svg")?;
         render_atomic(&png, |tmp| {
-            let root = BitMapBackend::new(tmp, (WIDTH, HEIGHT)).into_drawing_area();
+            let root = TextRaster::new(BitMapBackend::new(tmp, (WIDTH, HEIGHT))).into_drawing_area();
             self.draw(&root)
                 .and_then(|()| root.present().map_err(backend_err))
                 .map_err(|message| ReportError::Plot {
@@ -583,7 +590,8 @@ impl<'a> Figure<'a> {
         let (plot_area, legend_area) = area.split_horizontally(WIDTH - legend_w);
         let (x, y) = self.ranges();
         if self.log_y {
-            self.draw_chart(&plot_area, x.clone(), y.log_scale())?;
+            let ticks = log_ticks(y.start, y.end);
+            self.draw_chart(&plot_area, x.clone(), y.log_scale().with_key_points(ticks))?;
         } else {
             self.draw_chart(&plot_area, x.clone(), y)?;
         }
@@ -762,6 +770,75 @@ fn draw_glyph<DB: DrawingBackend>(
     Ok(())
 }
 
+/// Tick positions for a log axis over `[lo, hi]` (`0 < lo < hi`).
+///
+/// Candidates, densest first, are mantissa sets `{1..9}`, `{1, 2, 3, 5}`, `{1, 2, 5}`, `{1}` times
+/// powers of ten; the first with at most 10 ticks, at least 2, and no two ticks closer than
+/// about 30 pixels on the ~460-pixel-high plotting area wins. Very wide ranges get every k-th
+/// power of ten; ranges too narrow for any set get evenly spaced "nice" values.
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    const MAX_TICKS: usize = 10;
+    const PLOT_HEIGHT_PX: f64 = 460.0;
+    const MIN_GAP_PX: f64 = 30.0;
+    let d0 = lo.log10().floor() as i32;
+    let d1 = hi.log10().ceil() as i32;
+    let px_per_decade = PLOT_HEIGHT_PX / (hi / lo).log10().max(1e-12);
+    let in_range = |m: &[f64], decade_step: i32| -> Vec<f64> {
+        let mut out = Vec::new();
+        let mut d = d0;
+        while d <= d1 {
+            for &mi in m {
+                let v = mi * 10f64.powi(d);
+                if v >= lo && v <= hi {
+                    out.push(v);
+                }
+            }
+            d += decade_step;
+        }
+        out
+    };
+    let sets: [&[f64]; 4] = [
+        &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0],
+        &[1.0, 2.0, 3.0, 5.0],
+        &[1.0, 2.0, 5.0],
+        &[1.0],
+    ];
+    for m in sets {
+        let t = in_range(m, 1);
+        let min_gap = t
+            .windows(2)
+            .map(|w| (w[1] / w[0]).log10() * px_per_decade)
+            .fold(f64::INFINITY, f64::min);
+        if t.len() >= 2 && t.len() <= MAX_TICKS && min_gap >= MIN_GAP_PX {
+            return t;
+        }
+    }
+    let powers = in_range(&[1.0], 1);
+    if powers.len() > MAX_TICKS {
+        let decades = (d1 - d0).max(1) as usize;
+        let step = decades.div_ceil(MAX_TICKS - 1).max(1) as i32;
+        return in_range(&[1.0], step);
+    }
+    linear_ticks(lo, hi, 5)
+}
+
+/// About `n` evenly spaced ticks at multiples of 1, 2 or 5 times a power of ten within `[lo, hi]`.
+fn linear_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
+    let raw = (hi - lo) / n.max(1) as f64;
+    if raw <= 0.0 || !raw.is_finite() {
+        return vec![lo];
+    }
+    let p = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|m| m * p)
+        .find(|s| *s >= raw)
+        .unwrap_or(10.0 * p);
+    let first = (lo / step).ceil() as i64;
+    let last = (hi / step).floor() as i64;
+    (first..=last).map(|k| k as f64 * step).collect()
+}
+
 fn min_max(v: &[f64]) -> (f64, f64) {
     v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
         (lo.min(x), hi.max(x))
@@ -836,6 +913,30 @@ mod tests {
         assert_eq!(r.start, 0.0);
         let r = pad_linear(2.0, 2.0, 0.04, true);
         assert!(r.start < 2.0 && r.end > 2.0);
+    }
+
+    #[test]
+    fn log_ticks_are_readable() {
+        // 0.05 .. 0.6: mantissas 1..9 give 11 ticks (> 10), so {1, 2, 3, 5}: 0.05 0.1 0.2 0.3 0.5
+        // (closest pair 0.2, 0.3: 0.176 decades = 75 px at 427 px per decade).
+        let t = log_ticks(0.05, 0.6);
+        let want = [0.05, 0.1, 0.2, 0.3, 0.5];
+        assert_eq!(t.len(), want.len(), "{t:?}");
+        // Products of a mantissa and a power of ten: relative error of a few ulps.
+        assert!(t.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-14 * b));
+        // 0.2 .. 0.8 spans 0.6 decades (767 px per decade): mantissas 1..9 are 7 ticks whose
+        // closest pair (0.7, 0.8) is 0.058 decades = 44 px apart, so all are kept.
+        assert_eq!(log_ticks(0.2, 0.8).len(), 7);
+        // Two decades (230 px each): {1, 2, 3, 5} has its closest pair (2, 3) at 40 px, giving
+        // 0.1 0.2 0.3 0.5 1 2 3 5 10 (9 ticks).
+        assert_eq!(log_ticks(0.1, 10.0).len(), 9);
+        // Twenty decades: thinned powers of ten, at most 8.
+        let t = log_ticks(1e-10, 1e10);
+        assert!(t.len() >= 2 && t.len() <= 8, "{t:?}");
+        // Too narrow for any mantissa set: linear nice ticks.
+        let t = log_ticks(0.11, 0.19);
+        assert!(t.len() >= 2, "{t:?}");
+        assert!(t.iter().all(|&v| (0.11..=0.19).contains(&v)));
     }
 
     #[test]
