@@ -960,10 +960,17 @@ mod tests {
     fn json_round_trip_is_atomic_and_validated() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("map.json");
-        let map =
-            LinearMap::new(2, 3, vec![0.1, 0.2, 0.3, -1.0, 1e-7, 3.5], vec![0.25, -4.0]).unwrap();
+        // Awkward values: an f64 that serde_json's default (non-round-trip) parser misreads by
+        // one ulp, and f32 with long shortest representations, including a subnormal.
+        let map = LinearMap::new(
+            2,
+            3,
+            vec![0.1, 0.2, 1.0 / 3.0, -1.0, 1e-7, f32::MIN_POSITIVE / 3.0],
+            vec![0.014555858543984525, 1.0 / 3.0],
+        )
+        .unwrap();
         map.save_json(&path).unwrap();
-        // serde_json round-trips f32 and f64 exactly (shortest round-trip formatting).
+        // Shortest round-trip formatting plus the float_roundtrip parser: exact (structural).
         assert_eq!(LinearMap::load_json(&path).unwrap(), map);
         // No temporary files left behind.
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
