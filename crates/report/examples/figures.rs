@@ -64,8 +64,12 @@ fn main() -> Result<(), ReportError> {
     }];
     let lines = [
         LineSeries::new("max per bin (at bin edge)", bx, by).with_markers(),
-        LineSeries::new("bound R0 + S·d (Lemma 3.1)", vec![0.0, 0.6], vec![r0, r0 + slope * 0.6])
-            .dashed(),
+        LineSeries::new(
+            "bound R0 + S·d (Lemma 3.1)",
+            vec![0.0, 0.6],
+            vec![r0, r0 + slope * 0.6],
+        )
+        .dashed(),
     ];
     files.extend(
         scatter_plot(
@@ -132,10 +136,18 @@ fn main() -> Result<(), ReportError> {
     let gammas: Vec<f64> = (1..=18).map(|i| 0.05 * i as f64).collect();
     let objective = |g: f64, c: f64| c / (g * (1.0 - g * 0.9));
     let search = [
-        LineSeries::new("robust L1", gammas.clone(), gammas.iter().map(|&g| objective(g, 1.0)).collect())
-            .with_markers(),
-        LineSeries::new("robust H2", gammas.clone(), gammas.iter().map(|&g| objective(g, 0.7)).collect())
-            .with_markers(),
+        LineSeries::new(
+            "robust L1",
+            gammas.clone(),
+            gammas.iter().map(|&g| objective(g, 1.0)).collect(),
+        )
+        .with_markers(),
+        LineSeries::new(
+            "robust H2",
+            gammas.clone(),
+            gammas.iter().map(|&g| objective(g, 0.7)).collect(),
+        )
+        .with_markers(),
     ];
     files.extend(
         line_plot(
@@ -150,8 +162,12 @@ fn main() -> Result<(), ReportError> {
     );
 
     // Table and CSV.
-    let mut table = Table::new(["controller", "median error at T (m)", "max upper quartile (m)"])
-        .with_markdown_digits(3);
+    let mut table = Table::new([
+        "controller",
+        "median error at T (m)",
+        "max upper quartile (m)",
+    ])
+    .with_markdown_digits(3);
     for b in &bands {
         let last = *b.median.last().unwrap_or(&f64::NAN);
         let maxq = b.upper.iter().copied().fold(f64::NEG_INFINITY, f64::max);

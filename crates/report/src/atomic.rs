@@ -158,7 +158,8 @@ impl OutputDir {
             if !force {
                 return Err(ReportError::ResultsExist { dir: root });
             }
-            fs::remove_file(&manifest).map_err(ReportError::io("remove old manifest", &manifest))?;
+            fs::remove_file(&manifest)
+                .map_err(ReportError::io("remove old manifest", &manifest))?;
         }
         fs::create_dir_all(&root).map_err(ReportError::io("create directory", &root))?;
         Ok(Self { root })
@@ -186,5 +187,40 @@ impl OutputDir {
         let p = self.root.join(name);
         write_atomic(&p, bytes)?;
         Ok(p)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn failed_render_leaves_neither_destination_nor_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let dest = dir.path().join("fig.png");
+        let e = render_atomic(&dest, |tmp| {
+            // Simulate a backend that wrote half a file and then failed.
+            fs::write(tmp, b"\x89PNG half").unwrap();
+            Err(ReportError::Plot {
+                path: dest.clone(),
+                message: "simulated failure".into(),
+            })
+        })
+        .unwrap_err();
+        assert!(matches!(e, ReportError::Plot { .. }));
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
+    }
+
+    #[test]
+    fn temp_sibling_keeps_directory_and_extension() {
+        let t = temp_sibling(Path::new("out/fig3.png")).unwrap();
+        assert_eq!(t.parent(), Some(Path::new("out")));
+        assert_eq!(t.extension().and_then(|e| e.to_str()), Some("png"));
+        let name = t.file_name().unwrap().to_str().unwrap();
+        assert!(
+            name.starts_with(".fig3") && name.contains(TEMP_MARKER),
+            "{name}"
+        );
+        assert!(temp_sibling(Path::new("/")).is_err());
     }
 }

@@ -59,7 +59,11 @@ pub fn csv_string(header: &[&str], columns: &[&[f64]]) -> Result<String, ReportE
 }
 
 /// Writes named columns of equal length to `path` as CSV, atomically.
-pub fn write_csv(path: impl AsRef<Path>, header: &[&str], columns: &[&[f64]]) -> Result<(), ReportError> {
+pub fn write_csv(
+    path: impl AsRef<Path>,
+    header: &[&str],
+    columns: &[&[f64]],
+) -> Result<(), ReportError> {
     write_atomic(path, csv_string(header, columns)?.as_bytes())
 }
 
@@ -86,7 +90,9 @@ pub fn read_csv(path: impl AsRef<Path>) -> Result<CsvData, ReportError> {
 /// Parses CSV text with a header line and numeric rows; errors carry (1-based line, message).
 fn parse_csv(text: &str) -> Result<CsvData, (usize, String)> {
     let mut lines = text.lines().enumerate();
-    let (_, head) = lines.next().ok_or((1, "file is empty; expected a header line".to_string()))?;
+    let (_, head) = lines
+        .next()
+        .ok_or((1, "file is empty; expected a header line".to_string()))?;
     let header = split_header(head).map_err(|m| (1, m))?;
     let mut columns = vec![Vec::new(); header.len()];
     for (i, line) in lines {
@@ -97,7 +103,11 @@ fn parse_csv(text: &str) -> Result<CsvData, (usize, String)> {
         if fields.len() != header.len() {
             return Err((
                 i + 1,
-                format!("{} fields, but the header has {}", fields.len(), header.len()),
+                format!(
+                    "{} fields, but the header has {}",
+                    fields.len(),
+                    header.len()
+                ),
             ));
         }
         for (col, f) in columns.iter_mut().zip(fields) {

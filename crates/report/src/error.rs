@@ -145,7 +145,9 @@ pub enum ReportError {
         message: String,
     },
     /// A file listed for the manifest lies outside the output directory.
-    #[error("{path} is not inside the output directory {dir}; the manifest lists only files of the run")]
+    #[error(
+        "{path} is not inside the output directory {dir}; the manifest lists only files of the run"
+    )]
     OutsideOutputDir {
         /// The offending file.
         path: PathBuf,
@@ -156,7 +158,10 @@ pub enum ReportError {
 
 impl ReportError {
     /// Builds an [`ReportError::Io`] (used with `map_err`).
-    pub(crate) fn io(op: &'static str, path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> Self {
+    pub(crate) fn io(
+        op: &'static str,
+        path: impl Into<PathBuf>,
+    ) -> impl FnOnce(std::io::Error) -> Self {
         let path = path.into();
         move |source| ReportError::Io { op, path, source }
     }

@@ -62,8 +62,16 @@ fn ensure_fonts() -> Result<(), ReportError> {
         let faces: [(FontStyle, &'static [u8], &'static str); 4] = [
             (FontStyle::Normal, dejavu::sans::regular(), "DejaVu Sans"),
             (FontStyle::Bold, dejavu::sans::bold(), "DejaVu Sans Bold"),
-            (FontStyle::Oblique, dejavu::sans::oblique(), "DejaVu Sans Oblique"),
-            (FontStyle::Italic, dejavu::sans::oblique(), "DejaVu Sans Oblique"),
+            (
+                FontStyle::Oblique,
+                dejavu::sans::oblique(),
+                "DejaVu Sans Oblique",
+            ),
+            (
+                FontStyle::Italic,
+                dejavu::sans::oblique(),
+                "DejaVu Sans Oblique",
+            ),
         ];
         for (style, bytes, name) in faces {
             register_font(FONT, style, bytes).map_err(|_| name)?;
@@ -74,7 +82,9 @@ fn ensure_fonts() -> Result<(), ReportError> {
     if faces_available() {
         Ok(())
     } else {
-        Err(ReportError::Font { name: "DejaVu Sans" })
+        Err(ReportError::Font {
+            name: "DejaVu Sans",
+        })
     }
 }
 
@@ -380,7 +390,12 @@ pub fn line_plot(
     fig.write(path_stem.as_ref())
 }
 
-fn check_len(series: &str, field: &'static str, got: usize, expected: usize) -> Result<(), ReportError> {
+fn check_len(
+    series: &str,
+    field: &'static str,
+    got: usize,
+    expected: usize,
+) -> Result<(), ReportError> {
     if got != expected {
         return Err(ReportError::LengthMismatch {
             series: series.to_string(),
@@ -393,7 +408,12 @@ fn check_len(series: &str, field: &'static str, got: usize, expected: usize) -> 
     Ok(())
 }
 
-fn check_values(series: &str, field: &'static str, v: &[f64], positive: bool) -> Result<(), ReportError> {
+fn check_values(
+    series: &str,
+    field: &'static str,
+    v: &[f64],
+    positive: bool,
+) -> Result<(), ReportError> {
     if v.is_empty() {
         return Err(ReportError::Empty {
             what: format!("{field} of series {series:?}"),
@@ -495,7 +515,11 @@ impl<'a> Figure<'a> {
     }
 
     /// Validates and adds line series, colouring them from palette slot `first_color` on.
-    fn add_lines(&mut self, lines: &'a [LineSeries], first_color: usize) -> Result<(), ReportError> {
+    fn add_lines(
+        &mut self,
+        lines: &'a [LineSeries],
+        first_color: usize,
+    ) -> Result<(), ReportError> {
         for (i, s) in lines.iter().enumerate() {
             check_len(&s.label, "y", s.y.len(), s.x.len())?;
             check_values(&s.label, "x", &s.x, false)?;
@@ -528,7 +552,8 @@ impl<'a> Figure<'a> {
         let png = with_suffix(stem, "png")?;
         let svg = with_suffix(stem, "svg")?;
         render_atomic(&png, |tmp| {
-            let root = TextRaster::new(BitMapBackend::new(tmp, (WIDTH, HEIGHT))).into_drawing_area();
+            let root =
+                TextRaster::new(BitMapBackend::new(tmp, (WIDTH, HEIGHT))).into_drawing_area();
             self.draw(&root)
                 .and_then(|()| root.present().map_err(backend_err))
                 .map_err(|message| ReportError::Plot {
@@ -599,11 +624,19 @@ impl<'a> Figure<'a> {
     }
 
     /// Width of the legend column: the longest label plus the glyph, within [150, 400] pixels.
-    fn legend_width<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<u32, String> {
+    fn legend_width<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> Result<u32, String> {
         let font = TextStyle::from((FONT, LEGEND_SIZE).into_font());
         let mut w = 0u32;
         let note_lines = self.legend_note.iter().flat_map(|n| n.lines());
-        for text in self.legend.iter().map(|e| e.label.as_str()).chain(note_lines) {
+        for text in self
+            .legend
+            .iter()
+            .map(|e| e.label.as_str())
+            .chain(note_lines)
+        {
             let (tw, _) = root.estimate_text_size(text, &font).map_err(backend_err)?;
             w = w.max(tw);
         }
@@ -643,27 +676,38 @@ impl<'a> Figure<'a> {
             .map_err(backend_err)?;
 
         for b in &self.bands {
-            let outline: Vec<(f64, f64)> = b
-                .x
-                .iter()
-                .zip(b.upper)
-                .map(|(&x, &u)| (x, u))
-                .chain(b.x.iter().zip(b.lower).rev().map(|(&x, &l)| (x, l)))
-                .collect();
+            let outline: Vec<(f64, f64)> =
+                b.x.iter()
+                    .zip(b.upper)
+                    .map(|(&x, &u)| (x, u))
+                    .chain(b.x.iter().zip(b.lower).rev().map(|(&x, &l)| (x, l)))
+                    .collect();
             chart
-                .draw_series(std::iter::once(Polygon::new(outline, b.color.mix(0.18).filled())))
+                .draw_series(std::iter::once(Polygon::new(
+                    outline,
+                    b.color.mix(0.18).filled(),
+                )))
                 .map_err(backend_err)?;
         }
         for p in &self.points {
             let style = p.color.mix(0.45).filled();
             chart
-                .draw_series(p.x.iter().zip(p.y).map(|(&x, &y)| Circle::new((x, y), 2, style)))
+                .draw_series(
+                    p.x.iter()
+                        .zip(p.y)
+                        .map(|(&x, &y)| Circle::new((x, y), 2, style)),
+                )
                 .map_err(backend_err)?;
         }
         if let Some(v) = self.hline {
             let style = REFERENCE.stroke_width(2);
             chart
-                .draw_series(DashedLineSeries::new([(x.start, v), (x.end, v)], 10, 6, style))
+                .draw_series(DashedLineSeries::new(
+                    [(x.start, v), (x.end, v)],
+                    10,
+                    6,
+                    style,
+                ))
                 .map_err(backend_err)?;
         }
         for l in &self.lines {
@@ -689,7 +733,9 @@ impl<'a> Figure<'a> {
 
     fn draw_legend<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> DrawResult {
         let font = (FONT, LEGEND_SIZE).into_font().color(&BLACK);
-        let note_font = (FONT, LEGEND_SIZE - 2.0).into_font().color(&RGBColor(80, 80, 80));
+        let note_font = (FONT, LEGEND_SIZE - 2.0)
+            .into_font()
+            .color(&RGBColor(80, 80, 80));
         let x0 = 8;
         let row_h = 30;
         let mut y = 22;
@@ -840,9 +886,10 @@ fn linear_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
 }
 
 fn min_max(v: &[f64]) -> (f64, f64) {
-    v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
-        (lo.min(x), hi.max(x))
-    })
+    v.iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
+            (lo.min(x), hi.max(x))
+        })
 }
 
 /// `[lo, hi]` widened by `frac` of its span on each side; a zero span becomes `v -/+ max(|v|, 1)/10`.
