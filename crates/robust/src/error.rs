@@ -81,6 +81,12 @@ pub enum RobustError {
         /// The norm received.
         got: crate::norm::Norm,
     },
+    /// Invalid input to the synthesis layer (shapes, weights, horizon).
+    #[error(transparent)]
+    Synthesis(#[from] sightline_sls::SlsError),
+    /// Invalid input to the LTI layer, or a Riccati equation without stabilising solution.
+    #[error(transparent)]
+    Lti(#[from] sightline_lti::LtiError),
     /// The k-d tree could not be built.
     #[error("spatial index could not be built: {detail}")]
     Index {

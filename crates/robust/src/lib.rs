@@ -42,8 +42,8 @@ pub mod index;
 pub mod necessity;
 pub mod norm;
 pub mod safe_set;
-pub mod synthesis;
 pub mod slope;
+pub mod synthesis;
 
 pub use certificate::{certify, Certificate, CertificateInputs, NominalCloseness, Verdict};
 pub use dataset::ErrorDataset;

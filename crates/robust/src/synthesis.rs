@@ -1,1 +1,658 @@
-//! Section 4.3: robust waypoint-tracking synthesis (under construction).
+//! Robust waypoint-tracking synthesis (Section 4.3) with its search over `gamma`, and the
+//! nominal comparison controllers of Section 5.
+//!
+//! # The program
+//!
+//! With `Z(gamma) = diag(Q^1/2, R^1/2) Phi diag(Delta_ref H, gamma I)`, the tracking block
+//! `T = [I 0] Phi_xw H` (all states by default: in the tracking-error form the whole state is the
+//! tracking error) and the error model `(S, R0, r)`,
+//!
+//! ```text
+//! f(gamma) = min_Phi  ||Z(gamma)||            (L1, or the squared H2 norm: robust LQG)
+//!   s.t.  Phi achievable, FIR of horizon T,
+//!         (S + R0/r) ||Phi_xe|| + (Delta_ref/r) ||T|| + r_ref/r <= 1            (robustness)
+//!         c (Delta_ref ||T|| + r_ref) + R0 <= gamma (1 - S ||Phi_xe||)            (gamma)
+//! ```
+//!
+//! with `c = max(1, S)`. The paper writes `c = 1`; the proof of Theorem 4.1 gives the error bound
+//! `gamma* = (S ||xhat - x_d|| + R0) / (1 - S ||Phi_xe||)`, which the `gamma` row implies for
+//! `c >= S`. For `S <= 1` (every case of the paper) the program is exactly the paper's.
+//!
+//! For fixed `gamma` this is a convex program; the result is minimised over `gamma >= gamma_min`.
+//!
+//! # The search
+//!
+//! `gamma_min`, the smallest `gamma` for which the `gamma` row can hold together with the
+//! robustness row, is the optimum of a linear-fractional program,
+//! `min (c Delta_ref ||T|| + c r_ref + R0) / (1 - S ||Phi_xe||)` subject to the robustness row,
+//! solved exactly as one LP ([`sightline_sls::minimize_ratio`]). Above it the feasible set grows
+//! with `gamma` while the objective's `e`-columns grow linearly, so `f` falls steeply just above
+//! `gamma_min` and then rises. The search works in `u = log10(gamma/gamma_min - 1)`: a coarse grid
+//! (one point per decade), then refinement around the best point: each round evaluates the
+//! vertex of the parabola through the best point and its neighbours and the midpoint of the
+//! wider side (two solves, in parallel), until the bracket or the objective's variation over it
+//! is below tolerance. Every evaluated `(gamma, objective)` is returned.
+//! The sequence of evaluations is fixed, so results do not depend on the number of threads.
+
+use crate::certificate::{certify, Certificate, CertificateInputs, NominalCloseness};
+use crate::error::RobustError;
+use serde::{Deserialize, Serialize};
+use sightline_lti::{Mat, StateSpace};
+use sightline_sls::problem::{Block, NormConstraint, Objective, SynthesisProblem};
+use sightline_sls::{
+    minimize_ratio, norms, synthesize, FirResponse, SolverSettings, SynthesisStatus,
+};
+use std::time::Instant;
+
+/// The perception-error model of Section 3: slope bound `S`, training error `R0`, radius `r`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ErrorModel {
+    /// `S >= 0`.
+    pub slope: f64,
+    /// `R0 >= 0`.
+    pub r0: f64,
+    /// `r > 0`.
+    pub radius: f64,
+}
+
+/// The waypoint task of Proposition 4.3.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WaypointTask {
+    /// `Delta_ref >= ||r_{k+1} - r_k||`.
+    pub delta_ref: f64,
+    /// The reference lies within `r_ref` of the training data.
+    pub r_ref: f64,
+    /// States counted in the tracking error (zero-based); `None`: all states.
+    pub tracking_states: Option<Vec<usize>>,
+}
+
+/// Which norm of `Z(gamma)` is minimised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RobustObjective {
+    /// `||Z||_L1` (robust L1).
+    L1,
+    /// `||Z||_H2^2` (robust LQG).
+    H2,
+}
+
+/// Settings of the `gamma` search. Defaults in brackets.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SearchSettings {
+    /// Largest `gamma` considered [none: the search extends the grid until the objective rises].
+    pub gamma_max: Option<f64>,
+    /// Stop when the bracket in `log10(gamma/gamma_min - 1)` is narrower than this [1e-4].
+    pub log_width: f64,
+    /// ... or when the objective varies by less than this (relative) over the bracket [1e-8].
+    pub objective_flatness: f64,
+    /// Hard cap on the number of evaluations [60].
+    pub max_evaluations: usize,
+    /// Evaluate the two points of a round in parallel [true].
+    pub parallel: bool,
+}
+
+impl Default for SearchSettings {
+    fn default() -> Self {
+        Self {
+            gamma_max: None,
+            log_width: 1e-4,
+            objective_flatness: 1e-8,
+            max_evaluations: 60,
+            parallel: true,
+        }
+    }
+}
+
+/// A robust waypoint-tracking synthesis problem.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobustProblem {
+    /// The plant, in tracking-error form (`H = -C^T` for position waypoints).
+    pub system: StateSpace,
+    /// `Q^1/2` (`n x n`).
+    #[serde(with = "sightline_lti::matrix::rows")]
+    pub q_sqrt: Mat,
+    /// `R^1/2` (`m x m`).
+    #[serde(with = "sightline_lti::matrix::rows")]
+    pub r_sqrt: Mat,
+    /// FIR horizon.
+    pub horizon: usize,
+    /// Controller feedthrough.
+    pub feedthrough: bool,
+    /// L1 or robust LQG.
+    pub objective: RobustObjective,
+    /// `(S, R0, r)`.
+    pub model: ErrorModel,
+    /// `(Delta_ref, r_ref)` and the tracked states.
+    pub task: WaypointTask,
+    /// The `gamma` search.
+    pub search: SearchSettings,
+    /// Settings of every conic solve.
+    pub solver: SolverSettings,
+}
+
+fn bad(name: &'static str, value: f64, expected: &'static str) -> RobustError {
+    RobustError::InvalidParameter {
+        name,
+        value,
+        expected,
+    }
+}
+
+impl RobustProblem {
+    /// Validate every field (shapes, ranges); errors name the offending value.
+    pub fn validate(&self) -> Result<(), RobustError> {
+        let (n, m) = (self.system.n(), self.system.m());
+        let nonneg = |name: &'static str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(bad(name, v, "a finite number >= 0"))
+            }
+        };
+        nonneg("slope", self.model.slope)?;
+        nonneg("r0", self.model.r0)?;
+        if !(self.model.radius.is_finite() && self.model.radius > 0.0) {
+            return Err(bad("radius", self.model.radius, "a finite radius > 0"));
+        }
+        nonneg("delta_ref", self.task.delta_ref)?;
+        nonneg("r_ref", self.task.r_ref)?;
+        if self.q_sqrt.nrows() != n || self.q_sqrt.ncols() != n {
+            return Err(RobustError::DimensionMismatch {
+                what: "Q^1/2",
+                expected: n,
+                got: self.q_sqrt.nrows(),
+            });
+        }
+        if self.r_sqrt.nrows() != m || self.r_sqrt.ncols() != m {
+            return Err(RobustError::DimensionMismatch {
+                what: "R^1/2",
+                expected: m,
+                got: self.r_sqrt.nrows(),
+            });
+        }
+        if let Some(ts) = &self.task.tracking_states {
+            if ts.is_empty() {
+                return Err(RobustError::Empty {
+                    what: "tracking_states",
+                    fix: "list at least one state, or omit it to track all",
+                });
+            }
+            if let Some(&bad_i) = ts.iter().find(|&&i| i >= n) {
+                return Err(bad(
+                    "tracking_states entry",
+                    bad_i as f64,
+                    "a state index below n",
+                ));
+            }
+        }
+        if let Some(g) = self.search.gamma_max {
+            if !(g.is_finite() && g > 0.0) {
+                return Err(bad("gamma_max", g, "a finite gamma > 0"));
+            }
+        }
+        if !(self.search.log_width.is_finite() && self.search.log_width > 0.0) {
+            return Err(bad(
+                "log_width",
+                self.search.log_width,
+                "a finite width > 0 (decades)",
+            ));
+        }
+        if self.search.max_evaluations < 4 {
+            return Err(bad(
+                "max_evaluations",
+                self.search.max_evaluations as f64,
+                "at least 4",
+            ));
+        }
+        if self.horizon == 0 {
+            return Err(bad("horizon", 0.0, "an integer >= 1"));
+        }
+        Ok(())
+    }
+
+    /// The tracking selection `[I 0]`.
+    pub fn selection(&self) -> Mat {
+        let n = self.system.n();
+        let states: Vec<usize> = self
+            .task
+            .tracking_states
+            .clone()
+            .unwrap_or_else(|| (0..n).collect());
+        Mat::from_fn(
+            states.len(),
+            n,
+            |i, j| if states[i] == j { 1.0 } else { 0.0 },
+        )
+    }
+
+    fn blocks(&self) -> (Block, Block) {
+        let (n, m, p) = (self.system.n(), self.system.m(), self.system.p());
+        (
+            Block::phi_xe(n, m, p),
+            Block::phi_xw_h(&self.selection(), self.system.h(), m, p),
+        )
+    }
+
+    /// The weighted response `Z(gamma)`.
+    pub fn weighted(&self, gamma: f64) -> Block {
+        let p = self.system.p();
+        Block::weighted(
+            &self.q_sqrt,
+            &self.r_sqrt,
+            &(self.system.h() * self.task.delta_ref),
+            &(Mat::identity(p, p) * gamma),
+        )
+    }
+
+    /// `c = max(1, S)`, the coefficient of the nominal closeness in the `gamma` row.
+    pub fn closeness_coefficient(&self) -> f64 {
+        self.model.slope.max(1.0)
+    }
+
+    /// The robustness row (eq. 9 rearranged for synthesis).
+    pub fn robustness_constraint(&self) -> NormConstraint {
+        let (xe, trk) = self.blocks();
+        let ErrorModel { slope, r0, radius } = self.model;
+        NormConstraint {
+            name: "robustness".into(),
+            terms: vec![
+                (slope + r0 / radius, xe),
+                (self.task.delta_ref / radius, trk),
+            ],
+            constant: self.task.r_ref / radius,
+            bound: 1.0,
+        }
+    }
+
+    /// The `gamma` row: `c Delta_ref ||T|| + gamma S ||Phi_xe|| + c r_ref + R0 <= gamma`.
+    pub fn gamma_constraint(&self, gamma: f64) -> NormConstraint {
+        let (xe, trk) = self.blocks();
+        let c = self.closeness_coefficient();
+        NormConstraint {
+            name: "gamma".into(),
+            terms: vec![
+                (c * self.task.delta_ref, trk),
+                (gamma * self.model.slope, xe),
+            ],
+            constant: c * self.task.r_ref + self.model.r0,
+            bound: gamma,
+        }
+    }
+
+    /// The convex program at fixed `gamma`.
+    pub fn at_gamma(&self, gamma: f64) -> Result<SynthesisProblem, RobustError> {
+        let z = self.weighted(gamma);
+        let objective = match self.objective {
+            RobustObjective::L1 => Objective::L1(z),
+            RobustObjective::H2 => Objective::H2Squared(z),
+        };
+        Ok(SynthesisProblem::new(
+            self.system.clone(),
+            self.horizon,
+            self.feedthrough,
+            objective,
+            vec![self.robustness_constraint(), self.gamma_constraint(gamma)],
+        )?)
+    }
+
+    /// The norms the certificate needs, recomputed from a response.
+    pub fn norms(&self, r: &FirResponse) -> RobustNorms {
+        let sel = self.selection();
+        let trk: Vec<Mat> = r
+            .phi_xw
+            .iter()
+            .map(|f| &sel * f * self.system.h())
+            .collect();
+        RobustNorms {
+            phi_xe_l1: r.phi_xe_l1(),
+            phi_xw_h_tracking_l1: norms::l1(&trk),
+        }
+    }
+
+    /// Theorem 4.1 for a response (any controller's, e.g. a truncated LQG response).
+    pub fn certificate(&self, r: &FirResponse) -> Result<Certificate, RobustError> {
+        let nr = self.norms(r);
+        certify(&CertificateInputs {
+            slope: self.model.slope,
+            r0: self.model.r0,
+            radius: self.model.radius,
+            phi_xe_l1: nr.phi_xe_l1,
+            closeness: NominalCloseness::Tracking {
+                delta_ref: self.task.delta_ref,
+                r_ref: self.task.r_ref,
+                phi_xw_h_tracking_l1: nr.phi_xw_h_tracking_l1,
+            },
+        })
+    }
+}
+
+/// Norms used by the certificate.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RobustNorms {
+    /// `||Phi_xe||_L1`.
+    pub phi_xe_l1: f64,
+    /// `||[I 0] Phi_xw H||_L1`.
+    pub phi_xw_h_tracking_l1: f64,
+}
+
+/// One evaluation of the search.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SearchPoint {
+    /// The `gamma` evaluated.
+    pub gamma: f64,
+    /// The optimal objective at this `gamma` (`None` if not solved).
+    pub objective: Option<f64>,
+    /// Status of that solve.
+    pub status: SynthesisStatus,
+}
+
+/// Result of [`robust_synthesis`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobustSynthesis {
+    /// Status of the chosen solve (`infeasible` when no `gamma` is feasible).
+    pub status: SynthesisStatus,
+    /// The chosen `gamma`.
+    pub gamma: Option<f64>,
+    /// The smallest feasible `gamma`.
+    pub gamma_min: Option<f64>,
+    /// The objective at the chosen `gamma` (L1 norm, or squared H2 norm).
+    pub objective: Option<f64>,
+    /// The response at the chosen `gamma`.
+    pub response: Option<FirResponse>,
+    /// Its norms.
+    pub norms: Option<RobustNorms>,
+    /// Theorem 4.1 for the chosen response.
+    pub certificate: Option<Certificate>,
+    /// Every evaluated `(gamma, objective)`, in evaluation order.
+    pub search: Vec<SearchPoint>,
+    /// What is wrong and what to change, when infeasible or not solved.
+    pub diagnosis: Option<String>,
+    /// Wall time of the whole synthesis (seconds).
+    pub seconds: f64,
+    /// Number of conic solves (including `gamma_min` and diagnoses).
+    pub solves: usize,
+}
+
+struct Eval {
+    point: SearchPoint,
+    response: Option<FirResponse>,
+}
+
+fn evaluate(problem: &RobustProblem, gamma: f64) -> Result<Eval, RobustError> {
+    let s = synthesize(&problem.at_gamma(gamma)?, &problem.solver)?;
+    let objective = s.status.has_solution().then_some(s.objective);
+    Ok(Eval {
+        point: SearchPoint {
+            gamma,
+            objective,
+            status: s.status,
+        },
+        response: s.response,
+    })
+}
+
+/// Objective used to compare points: unsolved points are worst; inaccurate ones are kept (their
+/// status is reported) but only optimal ones can win over optimal ones at equal value.
+fn score(e: &Eval) -> f64 {
+    match (e.point.status, e.point.objective) {
+        (SynthesisStatus::Optimal, Some(v)) => v,
+        (SynthesisStatus::Inaccurate, Some(v)) => v * (1.0 + 1e-9),
+        _ => f64::INFINITY,
+    }
+}
+
+/// Solve the robust waypoint program with the search over `gamma`.
+pub fn robust_synthesis(problem: &RobustProblem) -> Result<RobustSynthesis, RobustError> {
+    let t0 = Instant::now();
+    problem.validate()?;
+    let mut out = RobustSynthesis {
+        status: SynthesisStatus::Infeasible,
+        gamma: None,
+        gamma_min: None,
+        objective: None,
+        response: None,
+        norms: None,
+        certificate: None,
+        search: Vec::new(),
+        diagnosis: None,
+        seconds: 0.0,
+        solves: 0,
+    };
+
+    // 1. gamma_min as a linear-fractional program.
+    let (xe, trk) = problem.blocks();
+    let c = problem.closeness_coefficient();
+    let numerator = [(c * problem.task.delta_ref, trk.clone())];
+    let denominator = [(problem.model.slope, xe.clone())];
+    let robustness = problem.robustness_constraint();
+    let gm = minimize_ratio(
+        &problem.system,
+        problem.horizon,
+        problem.feedthrough,
+        (&numerator, c * problem.task.r_ref + problem.model.r0),
+        (1.0, &denominator),
+        std::slice::from_ref(&robustness),
+        &problem.solver,
+    )?;
+    out.solves += 1;
+    if !gm.status.has_solution() || !gm.value.is_finite() {
+        out.status = gm.status;
+        out.diagnosis = Some(diagnose(problem, &mut out.solves)?);
+        out.seconds = t0.elapsed().as_secs_f64();
+        return Ok(out);
+    }
+    let gamma_min = gm.value;
+    out.gamma_min = Some(gamma_min);
+    if let Some(gmax) = problem.search.gamma_max {
+        if gmax <= gamma_min {
+            out.diagnosis = Some(format!(
+                "gamma_max = {gmax} is below the smallest feasible gamma {gamma_min:.6}; raise gamma_max above it or drop it"
+            ));
+            out.seconds = t0.elapsed().as_secs_f64();
+            return Ok(out);
+        }
+    }
+
+    // 2. Search in u = log10(gamma/gamma_min - 1).
+    let u_max = problem
+        .search
+        .gamma_max
+        .map(|g| (g / gamma_min - 1.0).log10());
+    let gamma_of = |u: f64| gamma_min * (1.0 + 10f64.powf(u));
+    let mut evals: Vec<(f64, Eval)> = Vec::new();
+    let run_batch = |us: &[f64]| -> Result<Vec<Eval>, RobustError> {
+        if problem.search.parallel && us.len() == 2 {
+            let (a, b) = rayon::join(
+                || evaluate(problem, gamma_of(us[0])),
+                || evaluate(problem, gamma_of(us[1])),
+            );
+            Ok(vec![a?, b?])
+        } else {
+            us.iter().map(|&u| evaluate(problem, gamma_of(u))).collect()
+        }
+    };
+    let mut grid: Vec<f64> = (-6..=1).map(f64::from).collect();
+    if let Some(um) = u_max {
+        grid.retain(|&u| u < um);
+        grid.push(um);
+    }
+    for pair in grid.chunks(2) {
+        let res = run_batch(pair)?;
+        evals.extend(pair.iter().copied().zip(res));
+    }
+    // Extend upwards while the best point is the last one (no gamma_max).
+    while u_max.is_none() && evals.len() < problem.search.max_evaluations {
+        let (ibest, _) = best(&evals);
+        let ulast = evals
+            .iter()
+            .map(|(u, _)| *u)
+            .fold(f64::NEG_INFINITY, f64::max);
+        if evals[ibest].0 < ulast || ulast >= 8.0 {
+            break;
+        }
+        let next = [ulast + 1.0, ulast + 2.0];
+        let res = run_batch(&next)?;
+        evals.extend(next.iter().copied().zip(res));
+    }
+    // Refinement around the best point: each round evaluates the vertex of the parabola through
+    // the best point and its two neighbours (when it is a valid interior minimum) and the
+    // midpoint of the wider side, or both midpoints.
+    while evals.len() + 2 <= problem.search.max_evaluations {
+        let (ibest, fbest) = best(&evals);
+        if !fbest.is_finite() {
+            break;
+        }
+        let mut pts: Vec<(f64, f64)> = evals.iter().map(|(u, e)| (*u, score(e))).collect();
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let ub = evals[ibest].0;
+        let k = pts
+            .iter()
+            .position(|p| p.0 == ub)
+            .expect("the best point is in the list");
+        let lo = pts[k.saturating_sub(1)];
+        let hi = pts[(k + 1).min(pts.len() - 1)];
+        if hi.0 - lo.0 < problem.search.log_width {
+            break;
+        }
+        let spread = [lo.1, hi.1]
+            .into_iter()
+            .fold(0.0_f64, |m, f| m.max(f - fbest));
+        if spread.is_finite()
+            && spread <= problem.search.objective_flatness * fbest.abs().max(1e-12)
+        {
+            break;
+        }
+        let min_gap = problem.search.log_width / 4.0;
+        let fresh = |u: f64, taken: &[f64]| {
+            u > lo.0 + min_gap
+                && u < hi.0 - min_gap
+                && pts
+                    .iter()
+                    .map(|p| p.0)
+                    .chain(taken.iter().copied())
+                    .all(|v| (v - u).abs() > min_gap)
+        };
+        let mut next: Vec<f64> = Vec::new();
+        if k > 0 && k + 1 < pts.len() && lo.1.is_finite() && hi.1.is_finite() {
+            // Vertex of the parabola through (lo, best, hi).
+            let (a, b, c) = (lo, pts[k], hi);
+            let num = (b.0 - a.0).powi(2) * (b.1 - c.1) - (b.0 - c.0).powi(2) * (b.1 - a.1);
+            let den = (b.0 - a.0) * (b.1 - c.1) - (b.0 - c.0) * (b.1 - a.1);
+            if den.abs() > 0.0 {
+                let v = b.0 - 0.5 * num / den;
+                if v.is_finite() && fresh(v, &next) {
+                    next.push(v);
+                }
+            }
+        }
+        let mids = if ub - lo.0 >= hi.0 - ub {
+            [0.5 * (lo.0 + ub), 0.5 * (ub + hi.0)]
+        } else {
+            [0.5 * (ub + hi.0), 0.5 * (lo.0 + ub)]
+        };
+        for m in mids {
+            if next.len() < 2 && fresh(m, &next) {
+                next.push(m);
+            }
+        }
+        if next.is_empty() {
+            break;
+        }
+        let res = run_batch(&next)?;
+        evals.extend(next.iter().copied().zip(res));
+    }
+    out.solves += evals.len();
+
+    // 3. The chosen point.
+    let (ibest, fbest) = best(&evals);
+    out.search = evals.iter().map(|(_, e)| e.point.clone()).collect();
+    if !fbest.is_finite() {
+        out.status = evals[ibest].1.point.status;
+        out.diagnosis = Some(format!(
+            "no gamma in [{:.6}, {:.6}] gave a solved program (last status: {}); check the solver settings",
+            gamma_min,
+            gamma_of(evals.iter().map(|(u, _)| *u).fold(f64::NEG_INFINITY, f64::max)),
+            out.search.last().map(|p| p.status.as_str()).unwrap_or("none")
+        ));
+        out.seconds = t0.elapsed().as_secs_f64();
+        return Ok(out);
+    }
+    let (_, chosen) = evals.swap_remove(ibest);
+    let resp = chosen.response.expect("a finite score has a response");
+    out.status = chosen.point.status;
+    out.gamma = Some(chosen.point.gamma);
+    out.objective = chosen.point.objective;
+    out.norms = Some(problem.norms(&resp));
+    out.certificate = Some(problem.certificate(&resp)?);
+    out.response = Some(resp);
+    out.seconds = t0.elapsed().as_secs_f64();
+    Ok(out)
+}
+
+/// Index and score of the best evaluation (ties: the earliest).
+fn best(evals: &[(f64, Eval)]) -> (usize, f64) {
+    let mut ib = 0;
+    let mut fb = f64::INFINITY;
+    for (i, (_, e)) in evals.iter().enumerate() {
+        let f = score(e);
+        if f < fb {
+            fb = f;
+            ib = i;
+        }
+    }
+    (ib, fb)
+}
+
+/// Explain why no `gamma` is feasible: the smallest achievable left-hand side of the robustness
+/// row, and the smallest achievable `||Phi_xe||`.
+fn diagnose(problem: &RobustProblem, solves: &mut usize) -> Result<String, RobustError> {
+    let rob = problem.robustness_constraint();
+    let lhs = SynthesisProblem::new(
+        problem.system.clone(),
+        problem.horizon,
+        problem.feedthrough,
+        Objective::L1Sum {
+            terms: rob.terms.clone(),
+            constant: rob.constant,
+        },
+        vec![],
+    )?;
+    let s = synthesize(&lhs, &problem.solver)?;
+    *solves += 1;
+    if !s.status.has_solution() {
+        return Ok(format!(
+            "no FIR response of horizon {} exists (status {}): {}",
+            problem.horizon,
+            s.status,
+            s.diagnosis.unwrap_or_default()
+        ));
+    }
+    let (xe, _) = problem.blocks();
+    let minxe = SynthesisProblem::new(
+        problem.system.clone(),
+        problem.horizon,
+        problem.feedthrough,
+        Objective::L1(xe),
+        vec![],
+    )?;
+    let sx = synthesize(&minxe, &problem.solver)?;
+    *solves += 1;
+    let ErrorModel { slope, r0, radius } = problem.model;
+    let mut msg = format!(
+        "the robustness condition cannot be met: the smallest achievable (S + R0/r)||Phi_xe|| + (Delta_ref/r)||[I 0] Phi_xw H|| + r_ref/r is {:.6} > 1 (S = {slope}, R0 = {r0}, r = {radius})",
+        s.objective
+    );
+    if sx.status.has_solution() && sx.objective > 0.0 {
+        let need = (1.0 - problem.task.r_ref / radius) / sx.objective;
+        msg.push_str(&format!(
+            "; the smallest achievable ||Phi_xe||_L1 is {:.6}, so even with perfect tracking the perception map needs S + R0/r < {:.6} (now {:.6}): reduce the slope or training error, or enlarge the radius",
+            sx.objective,
+            need,
+            slope + r0 / radius
+        ));
+    }
+    Ok(msg)
+}

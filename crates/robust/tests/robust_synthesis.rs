@@ -1,0 +1,189 @@
+//! The robust waypoint program against the independent CVXPY reference
+//! (`crates/sls/tests/fixtures/robust_paper_waypoint.json`, from `tools/reference`).
+
+use serde_json::Value;
+use sightline_lti::{matrix::from_rows, Mat, StateSpace};
+use sightline_robust::synthesis::*;
+use sightline_robust::Verdict;
+use sightline_sls::{synthesize, SynthesisStatus};
+
+fn fixture() -> Value {
+    let path = format!(
+        "{}/../sls/tests/fixtures/robust_paper_waypoint.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn mat(v: &Value) -> Mat {
+    let rows: Vec<Vec<f64>> = serde_json::from_value(v.clone()).unwrap();
+    from_rows(&rows).unwrap()
+}
+
+fn problem(horizon: usize, feedthrough: bool, objective: RobustObjective) -> RobustProblem {
+    let fx = fixture();
+    let s = &fx["systems"]["paper-waypoint"];
+    let sys =
+        StateSpace::new(mat(&s["A"]), mat(&s["B"]), mat(&s["C"]), Some(mat(&s["H"]))).unwrap();
+    RobustProblem {
+        system: sys,
+        q_sqrt: Mat::identity(4, 4),
+        r_sqrt: Mat::identity(2, 2),
+        horizon,
+        feedthrough,
+        objective,
+        model: ErrorModel {
+            slope: 0.25,
+            r0: 0.05,
+            radius: 1.0,
+        },
+        task: WaypointTask {
+            delta_ref: 0.01,
+            r_ref: 0.05,
+            tracking_states: None,
+        },
+        search: SearchSettings::default(),
+        solver: Default::default(),
+    }
+}
+
+fn objective_of(kind: &str) -> RobustObjective {
+    match kind {
+        "l1" => RobustObjective::L1,
+        "h2_squared" => RobustObjective::H2,
+        other => panic!("unexpected objective {other}"),
+    }
+}
+
+/// Relative agreement between two interior-point solutions (tolerance 1e-8) of equivalent
+/// formulations; degenerate LP optima are accurate to ~1e-8 relative, we allow 1e-6.
+const REL: f64 = 1e-6;
+
+#[test]
+fn fixed_gamma_programs_match_reference() {
+    let fx = fixture();
+    for f in fx["fixed_gamma"].as_array().unwrap() {
+        let t = f["horizon"].as_u64().unwrap() as usize;
+        if t != 50 {
+            continue; // T = 200 is covered by the benchmark; keep the suite fast
+        }
+        let ft = f["feedthrough"].as_bool().unwrap();
+        let kind = f["objective"].as_str().unwrap();
+        let gamma = f["parameters"]["gamma"].as_f64().unwrap();
+        let p = problem(t, ft, objective_of(kind));
+        let s = synthesize(&p.at_gamma(gamma).unwrap(), &p.solver).unwrap();
+        let label = format!("T={t} ft={ft} {kind} gamma={gamma}");
+        match f["status"].as_str().unwrap() {
+            "infeasible" => assert_eq!(s.status, SynthesisStatus::Infeasible, "{label}"),
+            "optimal" => {
+                assert_eq!(s.status, SynthesisStatus::Optimal, "{label}");
+                let reference = f["optimal_value"].as_f64().unwrap();
+                let rel = (s.objective - reference).abs() / reference;
+                assert!(rel < REL, "{label}: {} vs {reference}", s.objective);
+            }
+            other => panic!("unexpected status {other}"),
+        }
+    }
+}
+
+#[test]
+fn gamma_min_and_search_match_or_beat_reference() {
+    let fx = fixture();
+    for g in fx["gamma_search"].as_array().unwrap() {
+        let t = g["horizon"].as_u64().unwrap() as usize;
+        if t != 50 {
+            continue;
+        }
+        let ft = g["feedthrough"].as_bool().unwrap();
+        let kind = g["objective"].as_str().unwrap();
+        let p = problem(t, ft, objective_of(kind));
+        let r = robust_synthesis(&p).unwrap();
+        let label = format!("T={t} ft={ft} {kind}");
+        assert_eq!(r.status, SynthesisStatus::Optimal, "{label}");
+        // gamma_min: the reference's Dinkelbach value (sharper than its bisection bracket).
+        let gm_ref = fx["gamma_min"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|x| x["horizon"] == g["horizon"] && x["feedthrough"] == g["feedthrough"])
+            .unwrap()["gamma_min_dinkelbach"]
+            .as_f64()
+            .unwrap();
+        let gm = r.gamma_min.unwrap();
+        assert!(
+            (gm - gm_ref).abs() / gm_ref < 2e-6,
+            "{label}: gamma_min {gm} vs {gm_ref}"
+        );
+        // "An objective at least as good": the reference's best is accurate to ~1e-6 relative.
+        let best_ref = g["best_objective"].as_f64().unwrap();
+        let obj = r.objective.unwrap();
+        assert!(
+            obj <= best_ref * (1.0 + 1e-6),
+            "{label}: {obj} vs reference {best_ref}"
+        );
+        // The search never reports a gamma below gamma_min, and records every evaluation.
+        assert!(r.gamma.unwrap() > gm);
+        assert!(r.search.len() + 1 <= r.solves);
+        assert!(r.search.iter().any(|s| s.gamma == r.gamma.unwrap()));
+        // The certificate holds, and its (exact) bound is no larger than the searched gamma.
+        let cert = r.certificate.as_ref().unwrap();
+        assert!(
+            matches!(cert.verdict, Verdict::Certified { .. }),
+            "{label}: {:?}",
+            cert.verdict
+        );
+        assert!(
+            cert.gamma.unwrap() <= r.gamma.unwrap() * (1.0 + 1e-7),
+            "{label}"
+        );
+    }
+}
+
+#[test]
+fn robust_program_infeasible_at_short_horizon_with_diagnosis() {
+    // The reference finds the robustness row infeasible at T = 20 for every gamma.
+    let p = problem(20, false, RobustObjective::L1);
+    let r = robust_synthesis(&p).unwrap();
+    assert_eq!(r.status, SynthesisStatus::Infeasible);
+    assert!(r.gamma.is_none() && r.response.is_none());
+    let d = r.diagnosis.unwrap();
+    assert!(d.contains("smallest achievable"), "{d}");
+}
+
+#[test]
+fn gamma_max_below_gamma_min_is_reported() {
+    let mut p = problem(50, false, RobustObjective::H2);
+    p.search.gamma_max = Some(0.3);
+    let r = robust_synthesis(&p).unwrap();
+    assert_eq!(r.status, SynthesisStatus::Infeasible);
+    assert!(r.diagnosis.unwrap().contains("gamma_max"));
+}
+
+#[test]
+fn search_is_identical_for_any_thread_count() {
+    let p = problem(50, true, RobustObjective::H2);
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| robust_synthesis(&p).unwrap())
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.search, b.search);
+    assert_eq!(a.gamma, b.gamma);
+    assert_eq!(a.objective, b.objective);
+}
+
+#[test]
+fn invalid_parameters_are_errors() {
+    let mut p = problem(50, false, RobustObjective::L1);
+    p.model.radius = 0.0;
+    assert!(robust_synthesis(&p).is_err());
+    let mut p = problem(50, false, RobustObjective::L1);
+    p.model.slope = -0.1;
+    assert!(robust_synthesis(&p).is_err());
+    let mut p = problem(50, false, RobustObjective::L1);
+    p.model.r0 = f64::NAN;
+    assert!(robust_synthesis(&p).is_err());
+}
