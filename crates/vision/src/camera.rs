@@ -582,6 +582,14 @@ mod tests {
             (var / (std * std) - 1.0).abs() < 5.0 * (2.0 / n as f64).sqrt(),
             "var {var}"
         );
+        // Shape: P(|N| < 1 sigma) = erf(1 / sqrt 2) = 0.682689; a uniform or Laplace law with
+        // the same variance gives 0.577 or 0.757. Standard error sqrt(p (1 - p) / n) ~ 0.0073;
+        // allow 5.
+        let inside = noise.iter().filter(|e| e.abs() < std).count() as f64 / n as f64;
+        assert!(
+            (inside - 0.682689).abs() < 5.0 * 0.0073,
+            "fraction within 1 sigma {inside}"
+        );
     }
 
     #[test]
