@@ -30,7 +30,9 @@ use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_finite, check_len, check_nonnegative, check_positive, VisionError};
+use crate::error::{
+    check_finite, check_len, check_nonnegative, check_positive, checked_product, VisionError,
+};
 
 /// A generative model `q` that renders an observation from a position.
 ///
@@ -127,6 +129,7 @@ impl CameraConfig {
                 value: self.height,
             });
         }
+        checked_product("camera width * height", self.width, self.height)?;
         for (what, [lo, hi]) in [
             ("field of view x", self.fov.x),
             ("field of view y", self.fov.y),
@@ -620,6 +623,10 @@ mod tests {
         assert!(matches!(
             bad(|c| c.height = 0),
             VisionError::ZeroSize { .. }
+        ));
+        assert!(matches!(
+            bad(|c| c.width = usize::MAX),
+            VisionError::TooLarge { .. }
         ));
         assert!(matches!(
             bad(|c| c.sigma = 0.0),

@@ -30,7 +30,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Camera;
-use crate::error::{check_len, VisionError};
+use crate::error::{check_len, checked_product, VisionError};
 use crate::io::write_atomically;
 use crate::ridge::RegressionData;
 
@@ -100,19 +100,23 @@ impl PerceptionDataset {
             }
         }
         let n = states.len() / state_dim;
+        let pix = checked_product("dataset image height * width", height, width)?;
+        let n_states = checked_product("dataset N * state_dim", n, state_dim)?;
+        let n_pixels = checked_product("dataset N * height * width", n, pix)?;
+        let n_labels = checked_product("dataset N * label_dim", n, label_dim)?;
         check_len(
             "dataset states length (N * state_dim)",
-            n * state_dim,
+            n_states,
             states.len(),
         )?;
         check_len(
             "dataset images length (N * height * width)",
-            n * height * width,
+            n_pixels,
             images.len(),
         )?;
         check_len(
             "dataset labels length (N * label_dim)",
-            n * label_dim,
+            n_labels,
             labels.len(),
         )?;
         Ok(Self {
@@ -153,13 +157,13 @@ impl PerceptionDataset {
         let (height, width) = camera.image_shape();
         let pix = camera.image_len();
         let n = states.len();
-        let mut labels = vec![0.0; n * p];
+        let mut labels = vec![0.0; checked_product("dataset N * position dim", n, p)?];
         for (x, y) in states.iter().zip(labels.chunks_exact_mut(p)) {
             for (k, yk) in y.iter_mut().enumerate() {
                 *yk = (0..D).map(|j| c[(k, j)] * x[j]).sum();
             }
         }
-        let mut images = vec![0.0f32; n * pix];
+        let mut images = vec![0.0f32; checked_product("dataset N * image_len", n, pix)?];
         images
             .par_chunks_mut(pix)
             .zip(labels.par_chunks(p))

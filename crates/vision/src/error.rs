@@ -17,6 +17,16 @@ pub enum VisionError {
         /// The value given.
         value: usize,
     },
+    /// A product of sizes overflows `usize`.
+    #[error("{what} overflows: {a} * {b} does not fit in usize; use smaller sizes")]
+    TooLarge {
+        /// Which product.
+        what: &'static str,
+        /// First factor.
+        a: usize,
+        /// Second factor.
+        b: usize,
+    },
     /// A number that must be finite is NaN or infinite.
     #[error("{what} must be finite, got {value}")]
     NotFinite {
@@ -164,6 +174,15 @@ pub(crate) fn check_nonnegative(what: &'static str, value: f64) -> Result<(), Vi
     } else {
         Err(VisionError::Negative { what, value })
     }
+}
+
+/// `a * b`, or an error if it overflows.
+pub(crate) fn checked_product(
+    what: &'static str,
+    a: usize,
+    b: usize,
+) -> Result<usize, VisionError> {
+    a.checked_mul(b).ok_or(VisionError::TooLarge { what, a, b })
 }
 
 /// Checks that a slice has the expected length.

@@ -37,7 +37,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::cholesky::{cholesky_lower_in_place, cholesky_solve_in_place};
-use crate::error::{check_len, check_positive, VisionError};
+use crate::error::{check_len, check_positive, checked_product, VisionError};
 use crate::io::write_atomically;
 
 /// Which linear system to solve.
@@ -137,9 +137,10 @@ impl RegressionData<'_> {
             n * self.image_len,
             self.images.len(),
         )?;
+        let n_labels = checked_product("labels length (n * output_dim)", n, self.output_dim)?;
         check_len(
             "labels length (n * output_dim)",
-            n * self.output_dim,
+            n_labels,
             self.labels.len(),
         )?;
         if n == 0 {
@@ -555,11 +556,8 @@ impl LinearMap {
                 value: 0,
             });
         }
-        check_len(
-            "linear map w (output_dim * input_dim)",
-            output_dim * input_dim,
-            w.len(),
-        )?;
+        let len = checked_product("linear map output_dim * input_dim", output_dim, input_dim)?;
+        check_len("linear map w (output_dim * input_dim)", len, w.len())?;
         check_len("linear map b (output_dim)", output_dim, b.len())?;
         if let Some(&v) = w.iter().find(|v| !v.is_finite()) {
             return Err(VisionError::NotFinite {
@@ -1015,6 +1013,10 @@ mod tests {
             }
         )
         .is_err());
+        assert!(matches!(
+            LinearMap::new(usize::MAX, 2, vec![], vec![]),
+            Err(VisionError::TooLarge { .. })
+        ));
         let map = LinearMap::new(1, 4, vec![0.0; 4], vec![0.0]).unwrap();
         assert!(map.predict(&[0.0; 3], &mut [0.0]).is_err());
         assert!(map
