@@ -1,7 +1,7 @@
 //! `sightline`: perception-based control with guarantees.
 
 use clap::{Parser, Subcommand};
-use sightline::commands::synth;
+use sightline::commands::{certify, robust, synth};
 use sightline::config::Config;
 use sightline::{exit, presets, CliError};
 use std::path::PathBuf;
@@ -33,6 +33,35 @@ enum Command {
         #[arg(long)]
         save: Option<PathBuf>,
     },
+    /// Certify a saved controller against a perception-error model (Theorem 4.1).
+    Certify {
+        /// A controller file written by `synth --save`.
+        controller: PathBuf,
+        /// Take the error model from this config's [robust] table.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Slope bound S.
+        #[arg(long)]
+        slope: Option<f64>,
+        /// Training error R0.
+        #[arg(long)]
+        r0: Option<f64>,
+        /// Radius r of the balls around training points.
+        #[arg(long)]
+        radius: Option<f64>,
+        /// Largest waypoint step Delta_ref (with --r-ref).
+        #[arg(long)]
+        delta_ref: Option<f64>,
+        /// Distance r_ref of the reference from the training data (with --delta-ref).
+        #[arg(long)]
+        r_ref: Option<f64>,
+        /// ||xhat - x_d|| given directly (instead of --delta-ref/--r-ref).
+        #[arg(long)]
+        nominal_closeness: Option<f64>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// List the built-in configs, or print one.
     Presets {
         /// Print this preset's TOML.
@@ -53,6 +82,30 @@ fn load_config(config: Option<PathBuf>, preset: Option<String>) -> Result<Config
     }
 }
 
+fn save_if_ok(
+    save: Option<PathBuf>,
+    code: i32,
+    cfg: &Config,
+    resp: Option<&sightline_sls::FirResponse>,
+    summary: serde_json::Value,
+    quiet: bool,
+) -> Result<(), CliError> {
+    let Some(path) = save else { return Ok(()) };
+    match resp {
+        Some(resp) if code == exit::OK => {
+            synth::save_controller(&path, &cfg.system, resp, summary)?;
+            if !quiet {
+                println!("saved controller to {}", path.display());
+            }
+        }
+        _ => eprintln!(
+            "not saving {}: the synthesis did not end optimal",
+            path.display()
+        ),
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<i32, CliError> {
     match cli.command {
         Command::Synth {
@@ -62,6 +115,18 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             save,
         } => {
             let cfg = load_config(config, preset)?;
+            if cfg.robust.is_some() {
+                let (r, rep) = robust::run(&cfg)?;
+                let value = serde_json::to_value(&rep).expect("report serialises");
+                if json {
+                    println!("{}", serde_json::to_string_pretty(&value).expect("json"));
+                } else {
+                    print!("{}", robust::print_human(&rep));
+                }
+                let code = synth::status_exit_code(r.status);
+                save_if_ok(save, code, &cfg, r.response.as_ref(), value, json)?;
+                return Ok(code);
+            }
             let (s, rep) = synth::run_nominal(&cfg)?;
             let value = serde_json::to_value(&rep).expect("report serialises");
             if json {
@@ -70,20 +135,78 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                 print!("{}", synth::print_human(&rep));
             }
             let code = synth::status_exit_code(s.status);
-            if let (Some(path), Some(resp)) = (save, s.response.as_ref()) {
-                if code == exit::OK {
-                    synth::save_controller(&path, &cfg.system, resp, value)?;
-                    if !json {
-                        println!("saved controller to {}", path.display());
-                    }
-                } else {
-                    eprintln!(
-                        "not saving {}: the synthesis did not end optimal",
-                        path.display()
-                    );
-                }
-            }
+            save_if_ok(save, code, &cfg, s.response.as_ref(), value, json)?;
             Ok(code)
+        }
+        Command::Certify {
+            controller,
+            config,
+            slope,
+            r0,
+            radius,
+            delta_ref,
+            r_ref,
+            nominal_closeness,
+            json,
+        } => {
+            let mut inputs = match config {
+                Some(p) => {
+                    let cfg = Config::from_path(&p)?;
+                    let rb = cfg.robust.ok_or_else(|| {
+                        CliError::invalid(
+                            "robust",
+                            format!("{} has no [robust] table with the error model", p.display()),
+                        )
+                    })?;
+                    certify::CertifyInputs {
+                        slope: rb.slope,
+                        r0: rb.r0,
+                        radius: rb.radius,
+                        delta_ref: Some(rb.delta_ref),
+                        r_ref: Some(rb.r_ref),
+                        nominal_closeness: None,
+                        tracking_states: rb.tracking_states,
+                    }
+                }
+                None => {
+                    let need = |v: Option<f64>, name: &str| {
+                        v.ok_or_else(|| {
+                            CliError::Usage(format!(
+                                "--{name} is required (or give --config with a [robust] table)"
+                            ))
+                        })
+                    };
+                    certify::CertifyInputs {
+                        slope: need(slope, "slope")?,
+                        r0: need(r0, "r0")?,
+                        radius: need(radius, "radius")?,
+                        delta_ref,
+                        r_ref,
+                        nominal_closeness,
+                        tracking_states: None,
+                    }
+                }
+            };
+            if let Some(v) = slope {
+                inputs.slope = v;
+            }
+            if let Some(v) = r0 {
+                inputs.r0 = v;
+            }
+            if let Some(v) = radius {
+                inputs.radius = v;
+            }
+            let rep = certify::run(&controller, &inputs)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rep).expect("json"));
+            } else {
+                print!("{}", certify::print_human(&rep));
+            }
+            Ok(if rep.certified {
+                exit::OK
+            } else {
+                exit::NOT_CERTIFIED
+            })
         }
         Command::Presets { name } => {
             match name {

@@ -656,3 +656,147 @@ fn diagnose(problem: &RobustProblem, solves: &mut usize) -> Result<String, Robus
     }
     Ok(msg)
 }
+
+/// A nominal controller (Section 5's comparison): designed as if the perception error were an
+/// ordinary bounded (L1) or Gaussian (LQG) sensor noise of size `eps_e`, ignoring that it grows
+/// away from the training data.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NominalDesign {
+    /// Its FIR system response (for LQG: the closed-loop impulse responses truncated at
+    /// `horizon`, whose tail is reported in `truncation_tail`).
+    pub response: FirResponse,
+    /// The state-space controller (LQG), when the design has one.
+    pub state_space: Option<sightline_lti::StateSpaceController>,
+    /// The design's objective value: the L1 norm, or the steady-state LQG cost.
+    pub objective: f64,
+    /// Theorem 4.1 for this controller under the problem's error model.
+    pub certificate: Certificate,
+    /// Process-noise regularisation added for LQG (see [`nominal_lqg`]).
+    pub regularization: f64,
+    /// Largest entry of the last tap of the truncated response (LQG only; 0 for FIR designs).
+    pub truncation_tail: f64,
+    /// Wall time of the design (seconds).
+    pub seconds: f64,
+}
+
+/// Nominal L1: minimise `||diag(Q^1/2, R^1/2) Phi diag(Delta_ref H, eps_e I)||_L1` without the
+/// robustness constraints.
+pub fn nominal_l1(problem: &RobustProblem, eps_e: f64) -> Result<NominalDesign, RobustError> {
+    let t0 = Instant::now();
+    if !(eps_e.is_finite() && eps_e >= 0.0) {
+        return Err(bad("eps_e", eps_e, "a finite noise scale >= 0"));
+    }
+    let sp = SynthesisProblem::new(
+        problem.system.clone(),
+        problem.horizon,
+        problem.feedthrough,
+        Objective::L1(problem.weighted(eps_e)),
+        vec![],
+    )?;
+    let s = synthesize(&sp, &problem.solver)?;
+    let response = s.response.ok_or(RobustError::InvalidParameter {
+        name: "horizon",
+        value: problem.horizon as f64,
+        expected: "a horizon for which the nominal L1 program is solvable",
+    })?;
+    Ok(NominalDesign {
+        certificate: problem.certificate(&response)?,
+        response,
+        state_space: None,
+        objective: s.objective,
+        regularization: 0.0,
+        truncation_tail: 0.0,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Nominal LQG from the Riccati equations: LQR with `(Q, R)` and a steady-state Kalman filter
+/// for process noise `w ~ N(0, Delta_ref^2 I)` through `H` and sensor noise `e ~ N(0, eps_e^2 I)`
+/// (predictor form for a strictly proper problem, current-estimate form with feedthrough).
+///
+/// In the waypoint tracking-error form `H = -C^T` excites the positions only: the velocity modes
+/// (on the unit circle) are never driven, and the Kalman DARE has no stabilising solution (the
+/// infimum is not attained). A regularisation `delta * I` is then added to the process-noise
+/// covariance, starting at `1e-9 * max(Delta_ref^2, eps_e^2, 1e-12)` and growing tenfold until the
+/// DARE is solvable; the value used is reported.
+pub fn nominal_lqg(problem: &RobustProblem, eps_e: f64) -> Result<NominalDesign, RobustError> {
+    use sightline_lti::lqg::{lqg_current, lqg_predictor};
+    let t0 = Instant::now();
+    if !(eps_e.is_finite() && eps_e > 0.0) {
+        return Err(bad(
+            "eps_e",
+            eps_e,
+            "a finite noise scale > 0 (the Kalman filter needs sensor noise)",
+        ));
+    }
+    let sys = &problem.system;
+    let (n, p) = (sys.n(), sys.p());
+    let q = &problem.q_sqrt * &problem.q_sqrt;
+    let r = &problem.r_sqrt * &problem.r_sqrt;
+    let sw0 = Mat::identity(sys.nw(), sys.nw()) * problem.task.delta_ref.powi(2);
+    let v = Mat::identity(p, p) * eps_e.powi(2);
+    let scale = problem.task.delta_ref.powi(2).max(eps_e.powi(2)).max(1e-12);
+    let mut reg = 0.0;
+    let mut last_err = None;
+    for k in 0..=12 {
+        // With regularisation the plant's disturbance matrix becomes [H, I] and the covariance
+        // blkdiag(Sw, delta I).
+        let (plant, sw) = if k == 0 {
+            (sys.clone(), sw0.clone())
+        } else {
+            reg = scale * 1e-9 * 10f64.powi(k - 1);
+            let mut haug = Mat::zeros(n, sys.nw() + n);
+            haug.view_mut((0, 0), (n, sys.nw())).copy_from(sys.h());
+            haug.view_mut((0, sys.nw()), (n, n)).fill_with_identity();
+            let plant = StateSpace::new(
+                sys.a().clone(),
+                sys.b().clone(),
+                sys.c().clone(),
+                Some(haug),
+            )?;
+            let sw = sightline_lti::matrix::block_diag(&[&sw0, &(Mat::identity(n, n) * reg)]);
+            (plant, sw)
+        };
+        let lqg = if problem.feedthrough {
+            lqg_current(&plant, &q, &r, &sw, &v)
+        } else {
+            lqg_predictor(&plant, &q, &r, &sw, &v)
+        };
+        match lqg {
+            Ok(l) => {
+                let ctrl = l.controller();
+                let cost = sightline_lti::closed_loop::h2_cost(sys, &ctrl, &q, &r, &sw0, &v)?;
+                let cl =
+                    sightline_lti::response::closed_loop_responses(sys, &ctrl, problem.horizon)?;
+                let response = FirResponse {
+                    horizon: problem.horizon,
+                    feedthrough: problem.feedthrough,
+                    phi_xw: cl.phi_xw,
+                    phi_xe: cl.phi_xe,
+                    phi_uw: cl.phi_uw,
+                    phi_ue: cl.phi_ue,
+                };
+                let tail = [
+                    &response.phi_xw,
+                    &response.phi_xe,
+                    &response.phi_uw,
+                    &response.phi_ue,
+                ]
+                .iter()
+                .map(|v| sightline_lti::matrix::max_abs(&v[problem.horizon]))
+                .fold(0.0, f64::max);
+                return Ok(NominalDesign {
+                    certificate: problem.certificate(&response)?,
+                    response,
+                    state_space: Some(ctrl),
+                    objective: cost,
+                    regularization: reg,
+                    truncation_tail: tail,
+                    seconds: t0.elapsed().as_secs_f64(),
+                });
+            }
+            Err(e) => last_err = Some(e),
+        }
+    }
+    Err(last_err.expect("at least one attempt").into())
+}

@@ -187,3 +187,27 @@ fn invalid_parameters_are_errors() {
     p.model.r0 = f64::NAN;
     assert!(robust_synthesis(&p).is_err());
 }
+
+#[test]
+fn nominal_designs_solve_and_are_stable() {
+    let p = problem(50, false, RobustObjective::L1);
+    // Nominal L1 with eps_e = R0: the same LP as the robust one without its two rows, so its
+    // objective at gamma = R0 can only be lower than the robust optimum at any gamma >= R0.
+    let l1 = nominal_l1(&p, 0.05).unwrap();
+    let robust = robust_synthesis(&p).unwrap();
+    assert!(l1.objective <= robust.objective.unwrap());
+    assert!(l1.response.achievability_residuals(&p.system).max() < 1e-7);
+    // Nominal LQG: the Kalman DARE needs regularisation on this plant (H = -C^T), and the
+    // closed loop is stable (the cost is finite only then) with a decayed truncated response.
+    let lqg = nominal_lqg(&p, 0.05).unwrap();
+    assert!(lqg.regularization > 0.0);
+    assert!(lqg.objective.is_finite() && lqg.objective > 0.0);
+    let ctrl = lqg.state_space.as_ref().unwrap();
+    let rho = sightline_lti::closed_loop::closed_loop_spectral_radius(&p.system, ctrl).unwrap();
+    assert!(rho < 1.0);
+    // The LQG responses are exact impulse responses of a realisable loop: achievable.
+    assert!(
+        lqg.response.achievability_residuals(&p.system).max() < 1e-9 + lqg.truncation_tail * 10.0
+    );
+    assert!(nominal_lqg(&p, 0.0).is_err());
+}

@@ -1,3 +1,5 @@
 //! The subcommands.
 
+pub mod certify;
+pub mod robust;
 pub mod synth;

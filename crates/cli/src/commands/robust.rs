@@ -1,0 +1,158 @@
+//! `sightline synth` with a `[robust]` table: the robust waypoint program of Section 4.3.
+
+use crate::config::{Config, ObjectiveName};
+use crate::CliError;
+use serde::{Deserialize, Serialize};
+use sightline_robust::synthesis::{
+    robust_synthesis, ErrorModel, RobustNorms, RobustObjective, RobustProblem, RobustSynthesis,
+    SearchPoint, SearchSettings, WaypointTask,
+};
+use sightline_robust::Certificate;
+use sightline_sls::SynthesisStatus;
+
+/// The `--json` object of a robust synthesis.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RobustReport {
+    /// Where the problem came from.
+    pub source: String,
+    /// Status of the chosen solve, or `infeasible`.
+    pub status: SynthesisStatus,
+    /// `"l1"` (robust L1) or `"h2"` (robust LQG, squared H2 norm).
+    pub objective_kind: ObjectiveName,
+    /// The chosen `gamma`.
+    pub gamma: Option<f64>,
+    /// The smallest feasible `gamma`.
+    pub gamma_min: Option<f64>,
+    /// Objective at the chosen `gamma` (L1 norm, or squared H2 norm).
+    pub objective: Option<f64>,
+    /// FIR horizon.
+    pub horizon: usize,
+    /// Controller feedthrough.
+    pub feedthrough: bool,
+    /// `phi_xe_l1` and `phi_xw_h_tracking_l1`.
+    pub norms: Option<RobustNorms>,
+    /// Theorem 4.1 for the chosen controller.
+    pub certificate: Option<Certificate>,
+    /// Every evaluated `(gamma, objective, status)`.
+    pub search: Vec<SearchPoint>,
+    /// Wall time of the whole synthesis, search included (seconds).
+    pub solve_seconds: f64,
+    /// Number of conic solves.
+    pub solves: usize,
+    /// What to change when infeasible.
+    pub diagnosis: Option<String>,
+}
+
+/// The robust problem of a config (which must have a `[robust]` table).
+pub fn robust_problem(cfg: &Config) -> Result<RobustProblem, CliError> {
+    let rb = cfg
+        .robust
+        .as_ref()
+        .ok_or_else(|| CliError::invalid("robust", "missing [robust] table"))?;
+    Ok(RobustProblem {
+        system: cfg.system.clone(),
+        q_sqrt: cfg.q_sqrt.clone(),
+        r_sqrt: cfg.r_sqrt.clone(),
+        horizon: cfg.synthesis.horizon,
+        feedthrough: cfg.synthesis.feedthrough,
+        objective: match cfg.synthesis.objective {
+            ObjectiveName::L1 => RobustObjective::L1,
+            ObjectiveName::H2 => RobustObjective::H2,
+        },
+        model: ErrorModel {
+            slope: rb.slope,
+            r0: rb.r0,
+            radius: rb.radius,
+        },
+        task: WaypointTask {
+            delta_ref: rb.delta_ref,
+            r_ref: rb.r_ref,
+            tracking_states: rb.tracking_states.clone(),
+        },
+        search: SearchSettings {
+            gamma_max: rb.gamma_max,
+            ..Default::default()
+        },
+        solver: cfg.solver.clone(),
+    })
+}
+
+/// Run the robust synthesis.
+pub fn run(cfg: &Config) -> Result<(RobustSynthesis, RobustReport), CliError> {
+    let p = robust_problem(cfg)?;
+    let r = robust_synthesis(&p)?;
+    let rep = RobustReport {
+        source: cfg.source.clone(),
+        status: r.status,
+        objective_kind: cfg.synthesis.objective,
+        gamma: r.gamma,
+        gamma_min: r.gamma_min,
+        objective: r.objective,
+        horizon: cfg.synthesis.horizon,
+        feedthrough: cfg.synthesis.feedthrough,
+        norms: r.norms,
+        certificate: r.certificate.clone(),
+        search: r.search.clone(),
+        solve_seconds: r.seconds,
+        solves: r.solves,
+        diagnosis: r.diagnosis.clone(),
+    };
+    Ok((r, rep))
+}
+
+/// Human-readable summary.
+pub fn print_human(r: &RobustReport) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let conv = if r.feedthrough {
+        "with feedthrough"
+    } else {
+        "strictly proper"
+    };
+    let kind = match r.objective_kind {
+        ObjectiveName::L1 => "robust L1",
+        ObjectiveName::H2 => "robust LQG (squared H2)",
+    };
+    let _ = writeln!(s, "Sightline robust synthesis: {}", r.source);
+    let _ = writeln!(s, "  {kind}, horizon T = {}, controller {conv}", r.horizon);
+    let _ = writeln!(s, "status: {}", r.status);
+    if let Some(g) = r.gamma_min {
+        let _ = writeln!(s, "  gamma_min                 {g:.8}");
+    }
+    if let (Some(g), Some(o)) = (r.gamma, r.objective) {
+        let _ = writeln!(s, "  gamma                     {g:.8}");
+        let _ = writeln!(s, "  objective                 {o:.8}");
+    }
+    if let Some(n) = &r.norms {
+        let _ = writeln!(s, "  ||Phi_xe||_L1             {:.8}", n.phi_xe_l1);
+        let _ = writeln!(
+            s,
+            "  ||[I 0] Phi_xw H||_L1     {:.8}",
+            n.phi_xw_h_tracking_l1
+        );
+    }
+    if let Some(c) = &r.certificate {
+        match (c.verdict.is_certified(), c.gamma, c.radius_bound) {
+            (true, Some(g), Some(rad)) => {
+                let _ = writeln!(
+                    s,
+                    "  certificate: CERTIFIED (Theorem 4.1): ||e|| <= {g:.6} and the state stays within {rad:.6} of the training data"
+                );
+            }
+            _ => {
+                let _ = writeln!(s, "  certificate: robustness condition FAILS");
+            }
+        }
+    }
+    let _ = writeln!(
+        s,
+        "  search: {} evaluations of gamma, {} conic solves, {:.3} s",
+        r.search.len(),
+        r.solves,
+        r.solve_seconds
+    );
+    if let Some(d) = &r.diagnosis {
+        let _ = writeln!(s, "diagnosis: {d}");
+    }
+    s
+}
