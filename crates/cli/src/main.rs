@@ -1,7 +1,7 @@
 //! `sightline`: perception-based control with guarantees.
 
 use clap::{Parser, Subcommand};
-use sightline::commands::{certify, robust, synth};
+use sightline::commands::{bench, certify, robust, synth};
 use sightline::config::Config;
 use sightline::{exit, presets, CliError};
 use std::path::PathBuf;
@@ -59,6 +59,18 @@ enum Command {
         #[arg(long)]
         nominal_closeness: Option<f64>,
         /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Time the syntheses (medians of repeated runs) and print a Markdown table.
+    Bench {
+        /// Repetitions per case.
+        #[arg(long, default_value_t = 5)]
+        runs: usize,
+        /// Skip the scaling sweeps over T and the state dimension.
+        #[arg(long)]
+        quick: bool,
+        /// Print JSON instead of Markdown.
         #[arg(long)]
         json: bool,
     },
@@ -207,6 +219,24 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             } else {
                 exit::NOT_CERTIFIED
             })
+        }
+        Command::Bench { runs, quick, json } => {
+            if runs == 0 {
+                return Err(CliError::Usage("--runs must be at least 1".into()));
+            }
+            let rows = bench::run(runs, quick, &mut |case| eprintln!("bench: {case}"))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rows).expect("json"));
+            } else {
+                print!("{}", bench::markdown(&rows));
+                if let Some(kb) = bench::peak_rss_kb() {
+                    println!(
+                        "\npeak resident memory of the whole run: {:.1} MB",
+                        kb as f64 / 1024.0
+                    );
+                }
+            }
+            Ok(exit::OK)
         }
         Command::Presets { name } => {
             match name {

@@ -1,5 +1,6 @@
 //! The subcommands.
 
+pub mod bench;
 pub mod certify;
 pub mod robust;
 pub mod synth;

@@ -1,0 +1,236 @@
+//! `sightline bench`: timings of the syntheses (medians of repeated runs), written as Markdown.
+
+use crate::commands::{robust, synth};
+use crate::config::Config;
+use crate::{presets, CliError};
+use std::time::Instant;
+
+/// One benchmark row.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct BenchRow {
+    /// What was timed.
+    pub case: String,
+    /// Median wall time (seconds).
+    pub median_seconds: f64,
+    /// Fastest run (seconds).
+    pub min_seconds: f64,
+    /// Runs.
+    pub runs: usize,
+    /// Objective value of the last run.
+    pub objective: f64,
+    /// Extra information (iterations, solves, gamma).
+    pub note: String,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn time<F: FnMut() -> Result<(f64, String), CliError>>(
+    case: String,
+    runs: usize,
+    mut f: F,
+) -> Result<BenchRow, CliError> {
+    let mut times = Vec::with_capacity(runs);
+    let mut last = (f64::NAN, String::new());
+    for _ in 0..runs {
+        let t0 = Instant::now();
+        last = f()?;
+        times.push(t0.elapsed().as_secs_f64());
+    }
+    let min = times.iter().copied().fold(f64::INFINITY, f64::min);
+    Ok(BenchRow {
+        case,
+        median_seconds: median(times),
+        min_seconds: min,
+        runs,
+        objective: last.0,
+        note: last.1,
+    })
+}
+
+fn with(text: &str, edits: &[(&str, &str)]) -> String {
+    let mut t = text.to_string();
+    for (from, to) in edits {
+        t = t.replace(from, to);
+    }
+    t
+}
+
+/// A double integrator with `axes` axes and distinct steps (so no two axes are identical) in
+/// tracking-error form, as TOML.
+fn distinct_axes_toml(axes: usize, horizon: usize) -> String {
+    let n = 2 * axes;
+    let mut a = vec![vec![0.0; n]; n];
+    let mut b = vec![vec![0.0; axes]; n];
+    let mut c = vec![vec![0.0; n]; axes];
+    for i in 0..axes {
+        let dt = 0.1 * (1.0 + 0.1 * i as f64);
+        a[2 * i][2 * i] = 1.0;
+        a[2 * i][2 * i + 1] = dt;
+        a[2 * i + 1][2 * i + 1] = 1.0;
+        b[2 * i + 1][i] = 1.0;
+        c[i][2 * i] = 1.0;
+    }
+    let h: Vec<Vec<f64>> = (0..n)
+        .map(|r| (0..axes).map(|k| -c[k][r]).collect())
+        .collect();
+    let eye = |k: usize| -> Vec<Vec<f64>> {
+        (0..k)
+            .map(|i| (0..k).map(|j| if i == j { 1.0 } else { 0.0 }).collect())
+            .collect()
+    };
+    let fmt = |m: &Vec<Vec<f64>>| format!("{m:?}");
+    format!(
+        "[system]\na = {}\nb = {}\nc = {}\nh = {}\n[cost]\nq = {}\nr = {}\n[synthesis]\nobjective = \"l1\"\nhorizon = {horizon}\n",
+        fmt(&a),
+        fmt(&b),
+        fmt(&c),
+        fmt(&h),
+        fmt(&eye(n)),
+        fmt(&eye(axes))
+    )
+}
+
+/// Peak resident memory of this process (kB), from `/proc/self/status` (Linux).
+pub fn peak_rss_kb() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    s.lines()
+        .find(|l| l.starts_with("VmHWM:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()
+}
+
+/// Run the benchmark suite. `runs` repetitions per case; `quick` skips the scaling sweeps.
+pub fn run(
+    runs: usize,
+    quick: bool,
+    progress: &mut dyn FnMut(&str),
+) -> Result<Vec<BenchRow>, CliError> {
+    let mut rows = Vec::new();
+    let nominal = |text: String| {
+        move || -> Result<(f64, String), CliError> {
+            let cfg = Config::from_toml(&text, "bench")?;
+            let (s, rep) = synth::run_nominal(&cfg)?;
+            if !s.status.is_optimal() {
+                return Err(CliError::invalid(
+                    "bench",
+                    format!("case did not solve: {}", s.status),
+                ));
+            }
+            Ok((
+                rep.objective.unwrap_or(f64::NAN),
+                format!(
+                    "{} iterations, {} identical subsystems",
+                    rep.iterations, rep.identical_subsystems
+                ),
+            ))
+        }
+    };
+    for (obj, name) in [("l1", "L1"), ("h2", "H2")] {
+        for ft in [false, true] {
+            let text = with(
+                presets::PAPER_WAYPOINT,
+                &[
+                    ("objective = \"l1\"", &format!("objective = \"{obj}\"")),
+                    ("feedthrough = false", &format!("feedthrough = {ft}")),
+                ],
+            );
+            let case = format!(
+                "nominal {name}, paper-waypoint, T = 200, {}",
+                if ft { "feedthrough" } else { "strictly proper" }
+            );
+            progress(&case);
+            rows.push(time(case, runs, nominal(text))?);
+        }
+    }
+    for (obj, name) in [("l1", "robust L1"), ("h2", "robust LQG")] {
+        for ft in [false, true] {
+            let text = with(
+                presets::PAPER_WAYPOINT_ROBUST,
+                &[
+                    ("objective = \"l1\"", &format!("objective = \"{obj}\"")),
+                    ("feedthrough = false", &format!("feedthrough = {ft}")),
+                ],
+            );
+            let case = format!(
+                "{name} with gamma search, paper-waypoint-robust, T = 200, {}",
+                if ft { "feedthrough" } else { "strictly proper" }
+            );
+            progress(&case);
+            let f = move || -> Result<(f64, String), CliError> {
+                let cfg = Config::from_toml(&text, "bench")?;
+                let (r, rep) = robust::run(&cfg)?;
+                if !r.status.is_optimal() {
+                    return Err(CliError::invalid(
+                        "bench",
+                        format!("case did not solve: {}", r.status),
+                    ));
+                }
+                Ok((
+                    rep.objective.unwrap_or(f64::NAN),
+                    format!(
+                        "gamma_min {:.8}, gamma {:.6}, {} solves",
+                        rep.gamma_min.unwrap_or(f64::NAN),
+                        rep.gamma.unwrap_or(f64::NAN),
+                        rep.solves
+                    ),
+                ))
+            };
+            rows.push(time(case, runs, f)?);
+        }
+    }
+    if !quick {
+        for t in [50, 100, 200, 400, 800] {
+            let text = with(
+                presets::PAPER_WAYPOINT,
+                &[("horizon = 200", &format!("horizon = {t}"))],
+            );
+            let case = format!("nominal L1, paper-waypoint, T = {t}");
+            progress(&case);
+            rows.push(time(case, runs, nominal(text))?);
+        }
+        let text = with(
+            presets::PAPER_WAYPOINT,
+            &[(
+                "[synthesis]",
+                "[solver]\nexploit_structure = false\n[synthesis]",
+            )],
+        );
+        let case =
+            "nominal L1, paper-waypoint, T = 200, without structure exploitation".to_string();
+        progress(&case);
+        rows.push(time(case, runs, nominal(text))?);
+        for axes in [1, 2, 3, 4] {
+            let case = format!(
+                "nominal L1, {axes}-axis double integrator with distinct axes (n = {}), T = 200",
+                2 * axes
+            );
+            progress(&case);
+            rows.push(time(case, runs, nominal(distinct_axes_toml(axes, 200)))?);
+        }
+    }
+    Ok(rows)
+}
+
+/// Markdown table of the rows.
+pub fn markdown(rows: &[BenchRow]) -> String {
+    let mut s = String::from(
+        "| case | median (s) | min (s) | runs | objective | notes |\n|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {:.4} | {:.4} | {} | {:.9} | {} |\n",
+            r.case, r.median_seconds, r.min_seconds, r.runs, r.objective, r.note
+        ));
+    }
+    s
+}
