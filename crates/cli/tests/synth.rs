@@ -167,15 +167,20 @@ fn every_example_config_runs() {
         if expected == 0 {
             assert_eq!(j["status"], "optimal", "{name}: {j:#}");
             let obj = num(&j, "objective");
+            assert!(obj.is_finite() && obj >= 0.0, "{name}: objective {obj}");
+            // Nominal reports carry the weighted norms; the objective is one of them (the
+            // robust report of a [robust] config has no weighted norms: nothing to compare).
+            let norms = &j["norms"];
             match j["objective_kind"].as_str() {
-                Some("h2") => {
+                Some("h2") if norms.get("weighted_h2").is_some() => {
                     let h2 = num(&j, "norms.weighted_h2");
                     assert!(close_rel(obj, h2 * h2, SELF_REL), "{name}: {obj} vs {h2}^2");
                 }
-                Some("l1") => {
+                Some("l1") if norms.get("weighted_l1").is_some() => {
                     let l1 = num(&j, "norms.weighted_l1");
                     assert!(close_rel(obj, l1, SELF_REL), "{name}: {obj} vs {l1}");
                 }
+                Some("h2" | "l1") => {}
                 other => panic!("{name}: objective_kind {other:?}"),
             }
         }
@@ -523,31 +528,77 @@ fn infeasible_short_horizon_exits_3_with_diagnosis_and_writes_nothing() {
 // ---------------------------------------------------------------------------------------------
 // Known problems (see the report; un-ignore when fixed)
 
-/// A `[robust]` table is accepted but `synth` runs the NOMINAL program with eps_w = eps_e = 1,
-/// so `examples/paper-waypoint-robust.toml` prints exactly the nominal answer. Either the robust
-/// program must run (its objective is scaled by delta_ref = 0.01 on w and gamma on e, so it
-/// differs from the nominal 13.44), or the table must be refused with exit 2 naming `robust`.
+/// A `[robust]` table selects the robust program of Section 4.3 (it was once silently ignored:
+/// the nominal answer 13.44 came back). Its smallest feasible `gamma` must match the CVXPY
+/// reference: the reference bisects to `hi - lo <= 1e-6 hi` (and agrees with its Dinkelbach
+/// cross-check to ~1e-7), so 1e-5 relative is a safe bound that still catches a wrong constraint.
 #[test]
-#[ignore = "cli: synth silently ignores the [robust] table and solves the nominal problem"]
-fn robust_table_is_not_silently_ignored() {
+fn robust_table_runs_the_robust_program() {
     let fx = paper_fixture();
     let nominal = fixture_problem(&fx, "problems", 200, false, "l1")["optimal_value"]
         .as_f64()
         .unwrap();
+    let robust_path = workspace_root().join("crates/sls/tests/fixtures/robust_paper_waypoint.json");
+    let robust: Value =
+        serde_json::from_str(&std::fs::read_to_string(robust_path).expect("robust fixture"))
+            .expect("robust fixture parses");
+    let reference = robust["gamma_min"]
+        .as_array()
+        .expect("gamma_min list")
+        .iter()
+        .find(|p| p["horizon"] == 200 && p["feedthrough"] == false)
+        .expect("T = 200 strictly proper gamma_min");
+    let gamma_min_ref = reference["gamma_min"].as_f64().unwrap();
+
     let path = workspace_root().join("examples/paper-waypoint-robust.toml");
     let work = tempdir();
     let run = sightline(work.path(), &["synth", path.to_str().unwrap(), "--json"]);
-    match run.code {
-        Some(2) => assert!(run.stderr.contains("robust"), "{}", run.describe()),
-        Some(0) => {
-            let obj = num(&parse_json(&run.stdout), "objective");
-            assert!(
-                !close_rel(obj, nominal, 1e-3),
-                "robust config gave the nominal objective {obj}"
-            );
-        }
-        _ => panic!("{}", run.describe()),
-    }
+    assert_eq!(run.code, Some(0), "{}", run.describe());
+    let j = parse_json(&run.stdout);
+    assert_eq!(j["status"], "optimal", "{j:#}");
+    let obj = num(&j, "objective");
+    assert!(
+        !close_rel(obj, nominal, 1e-3),
+        "the [robust] config gave the nominal objective {obj}"
+    );
+    let gamma_min = num(&j, "gamma_min");
+    assert!(
+        close_rel(gamma_min, gamma_min_ref, 1e-5),
+        "gamma_min {gamma_min} vs CVXPY reference {gamma_min_ref}"
+    );
+}
+
+/// The robust program at T = 20 is infeasible for every gamma (CVXPY reference, `infeasible`
+/// entries): exit 3, a diagnosis, no file. The diagnosis quotes the smallest ||Phi_xe||_L1,
+/// which the nominal reference gives independently.
+#[test]
+fn robust_infeasible_horizon_exits_3_and_writes_nothing() {
+    let fx = paper_fixture();
+    let floor = fixture_problem(&fx, "phi_xe_constrained_problems", 20, false, "phi_xe_l1")
+        ["optimal_value"]
+        .as_f64()
+        .unwrap();
+    let example =
+        std::fs::read_to_string(workspace_root().join("examples/paper-waypoint-robust.toml"))
+            .expect("read the robust example");
+    assert!(example.contains("horizon = 200"));
+    let dir = tempdir();
+    let cfg = write_config(
+        dir.path(),
+        &example.replace("horizon = 200", "horizon = 20"),
+    );
+    let run = sightline(dir.path(), &["synth", cfg, "--json", "--save", "ctrl.json"]);
+    assert_eq!(run.code, Some(3), "{}", run.describe());
+    let j = parse_json(&run.stdout);
+    assert_eq!(j["status"], "infeasible", "{j:#}");
+    let diagnosis = j["diagnosis"].as_str().expect("a diagnosis string");
+    assert!(
+        numbers_in(diagnosis)
+            .iter()
+            .any(|&v| close_rel(v, floor, 1e-5)),
+        "diagnosis does not quote the smallest ||Phi_xe||_L1 = {floor}: {diagnosis}"
+    );
+    assert_eq!(entries(dir.path()), ["cfg.toml"]);
 }
 
 /// `[solver] verbose = true` (accepted, though not in the README) makes Clarabel print its log to
