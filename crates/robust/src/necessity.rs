@@ -22,7 +22,9 @@
 //! `x = 0` asymptotically stable **if and only if** `alpha < 1/S`.
 //!
 //! * `alpha < 1/S`: `||Phi_xe||_L1 <= alpha < 1/S`, so `S ||Phi_xe||_L1 < 1` and the small-gain
-//!   theorem (or Theorem 4.1) gives stability.
+//!   theorem (or Theorem 4.1) gives stability; for the linearisation directly,
+//!   `|S v' Phi_xe(z) w| <= S sum_t |v' Phi_xe(t) w| <= S ||Phi_xe||_L1 < 1` on `|z| >= 1`, so
+//!   the loop polynomial below has no root there.
 //! * `alpha >= 1/S`: `Phi_bar` is feasible, so (the H2 objective being strictly convex) the
 //!   constrained solution is `Phi_bar`, and `det(I - J Phi_bar_xe(z)) = 1 - S v' Phi_bar_xe(z) w`
 //!   vanishes at `z = 1`: the linearised loop has an eigenvalue at `z = 1`, on the unit circle,
@@ -39,8 +41,11 @@
 //!           ||Phi_xe||_L1 <= alpha,
 //! ```
 //!
-//! (the unconstrained minimiser is the LQG controller truncated to `T` taps). For `dt = 0.5` the
-//! paper reports `S ~ 0.276` and `J = [[-S, 0], [-S, 0]]`.
+//! The unconstrained minimiser is, up to an FIR truncation error that is negligible here, the
+//! response of the LQG controller with `Q = I`, `R = I`, `S_w = I`, `V = I` (predictor form
+//! without feedthrough, current-estimate form with it). For `dt = 0.5` the paper reports
+//! `S ~ 0.276` and `J = [[-S, 0], [-S, 0]]`; the strictly proper convention reproduces it
+//! (`S = 0.27623`), feedthrough gives `S = 0.31751`.
 //!
 //! # Two ways to the spectral radius of the perturbed loop
 //!
@@ -67,10 +72,10 @@
 //!
 //! whose roots are the eigenvalues of the `T x T` companion matrix with first row
 //! `[S g_1, ..., S g_T]` and ones on the subdiagonal. This is the method the table's `stable`
-//! column uses (it is available at every horizon and is better conditioned than the dense
-//! `(n+p)T + n` eigenproblem, whose nilpotent part is perturbed by rounding). For a general
-//! `J` (not rank one) [`loop_spectral_radius`] uses the block companion matrix of
-//! `det(z^T I - sum_t J Phi_xe(t) z^{T-t})`.
+//! column uses (it is available at every horizon, costs a `T x T` eigenproblem, and does not
+//! depend on the realisation, whose nilpotent part is perturbed by the response's achievability
+//! residuals and by rounding). For a general `J` (not rank one) [`loop_spectral_radius`] uses
+//! the block companion matrix of `det(z^T I - sum_t J Phi_xe(t) z^{T-t})`.
 //!
 //! At `alpha >= 1/S` the root at `z = 1` is on the unit circle only up to the accuracy of the
 //! solver, so `stable` is decided with a margin: `rho < 1 - stability_tolerance`. The critical row
@@ -78,9 +83,10 @@
 //! duality-gap tolerance `eps` leaves the interior-point solution `O(sqrt(eps))` away from
 //! `Phi_bar`, and the root near `z = 1` moves by about `0.1 sqrt(eps)` (measured here:
 //! `1.1e-5, 2e-6, 1e-6, 1e-7` for `eps = 1e-8, 1e-9, 1e-10, 1e-12`). The default tolerance is
-//! therefore `sqrt(eps)` (`3.2e-5` for the default `eps = 1e-9`), ten times that shift, while the
-//! stable rows have `1 - rho ~ 0.19 (1 - alpha S)` (`1.9e-3` at `alpha = 0.99/S`, `1.9e-4` at
-//! `0.999/S`): only rows with `1 - 2e-4 < alpha S < 1` are below the solver's resolution.
+//! therefore `sqrt(eps)` (`3.2e-5` for the default `eps = 1e-9`), about ten times that shift,
+//! while the stable rows have `1 - rho ~ 0.19 (1 - alpha S)` (`1.9e-3` at `alpha = 0.99/S`,
+//! `1.9e-4` at `0.999/S`): only rows with `1 - 2e-4 < alpha S < 1` are below the solver's
+//! resolution.
 //!
 //! # The nonlinear simulation
 //!
@@ -1019,7 +1025,7 @@ fn j_note(hyp: &HypothesisCheck, matches: bool) -> String {
     );
     if matches {
         s.push_str(
-            ". This is the paper's J = [[-S, 0], [-S, 0]]: in the convention y = C x + e, e = J x and x = Phi_xe e, both position-row entries of the DC gain are negative (a measured position or velocity bias is counteracted), and the velocity row vanishes at DC (a constant state of the double integrator has zero velocity)",
+            ". This is the paper's J = [[-S, 0], [-S, 0]]. The structure is forced by achievability with C = I: at z = 1, (I - A) Phi_xe(1) = B Phi_ue(1) makes the velocity row vanish and Phi_xe(1) = Phi_xw(1) (I - A) - I makes the first column -e_1, so Phi_xe(1) = [[-1, -dt Phi_xw(1)_11], [0, 0]] and w = (-1, -1) once Phi_xw(1)_11 > 0. The sign belongs to the convention y = C x + e with e = J x (loop gain J Phi_xe(z), critical when S v' Phi_xe(1) w = 1); with y = C x - e the same construction would give -J",
         );
     } else {
         s.push_str(". This differs from the paper's J = [[-S, 0], [-S, 0]]");

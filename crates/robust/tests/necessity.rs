@@ -160,10 +160,15 @@ fn report_hypothesis_and_j_agree_with_the_paper() {
         r.hypothesis.relative_gap
     );
     assert!((r.hypothesis.l1_norm - r.hypothesis.dc_gain_inf_norm).abs() <= 1e-6 * r.phi_xe_l1);
-    // DC gain: row 2 (velocity) vanishes, row 1 has two negative entries.
+    // DC gain. For every achievable response of this plant (C = I), z = 1 in the achievability
+    // equations gives (I - A) Phi_xe(1) = B Phi_ue(1), so row 2 (velocity) vanishes, and
+    // Phi_xe(1) = Phi_xw(1) (I - A) - I, so column 1 is -e_1 (the first column of I - A is 0).
+    // Hence Phi_xe(1) = [[-1, -dt Phi_xw(1)_11], [0, 0]]: both position entries are negative
+    // when Phi_xw(1)_11 > 0, which gives w = (-1, -1). Solver precision: 1e-6.
     let dc = &r.hypothesis.dc_gain;
     assert!(dc[(1, 0)].abs() <= 1e-6 && dc[(1, 1)].abs() <= 1e-6, "{dc}");
-    assert!(dc[(0, 0)] < 0.0 && dc[(0, 1)] < 0.0);
+    assert!((dc[(0, 0)] + 1.0).abs() <= 1e-6, "{dc}");
+    assert!(dc[(0, 1)] < 0.0);
     assert!((r.hypothesis.v_dc_w - r.hypothesis.dc_gain_inf_norm).abs() <= 1e-12);
     assert!(r.j_matches_paper, "{}", r.j_note);
     assert_eq!(r.j[(0, 1)], 0.0);
