@@ -269,6 +269,7 @@ impl Config {
         }
         let m = b.ncols();
         let c = matrix("system.c", &raw.system.c)?;
+        let p = c.nrows();
         if c.ncols() != n {
             return Err(CliError::invalid(
                 "system.c",
@@ -375,7 +376,54 @@ impl Config {
                 ));
             }
         }
+        let per_tap = (n + m) * (n + p);
+        let horizon = raw.synthesis.horizon;
+        if horizon > sightline_sls::problem::MAX_HORIZON
+            || horizon as f64 * per_tap as f64 > sightline_sls::problem::MAX_RESPONSE_VARIABLES
+        {
+            let limit = (sightline_sls::problem::MAX_RESPONSE_VARIABLES / per_tap as f64)
+                .min(sightline_sls::problem::MAX_HORIZON as f64)
+                .floor();
+            return Err(CliError::invalid(
+                "synthesis.horizon",
+                format!(
+                    "= {horizon} is too large for this plant: at most {limit} (the paper uses 200)"
+                ),
+            ));
+        }
         let solver = raw.solver.clone().unwrap_or_default();
+        if !(solver.tolerance > 0.0 && solver.tolerance < 1.0) {
+            return Err(CliError::invalid(
+                "solver.tolerance",
+                format!(
+                    "= {}; expected a number in (0, 1), for example 1e-9",
+                    solver.tolerance
+                ),
+            ));
+        }
+        if !(solver.verify_tolerance > 0.0 && solver.verify_tolerance.is_finite()) {
+            return Err(CliError::invalid(
+                "solver.verify_tolerance",
+                format!(
+                    "= {}; expected a finite number > 0, for example 1e-6",
+                    solver.verify_tolerance
+                ),
+            ));
+        }
+        if solver.max_iter == 0 {
+            return Err(CliError::invalid(
+                "solver.max_iter",
+                "= 0; expected an integer >= 1 (default 200)",
+            ));
+        }
+        if let Some(t) = solver.time_limit {
+            if t.is_nan() || t <= 0.0 {
+                return Err(CliError::invalid(
+                    "solver.time_limit",
+                    format!("= {t}; expected seconds > 0 (omit it for no limit)"),
+                ));
+            }
+        }
         Ok(Self {
             source: source.to_string(),
             system,

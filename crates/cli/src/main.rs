@@ -127,6 +127,12 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             save,
         } => {
             let cfg = load_config(config, preset)?;
+            if json && cfg.solver.verbose {
+                return Err(CliError::invalid(
+                    "solver.verbose",
+                    "cannot be combined with --json: the solver's log is printed to stdout; drop one of them",
+                ));
+            }
             if cfg.robust.is_some() {
                 let (r, rep) = robust::run(&cfg)?;
                 let value = serde_json::to_value(&rep).expect("report serialises");

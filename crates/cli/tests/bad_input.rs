@@ -636,7 +636,6 @@ fn bad_config_leaves_existing_save_target_untouched() {
 /// allocated should be refused up front with exit 2 naming `synthesis.horizon`. (Only the
 /// overflowing value is run here: it fails before allocating anything.)
 #[test]
-#[ignore = "cli/sls: a huge synthesis.horizon panics (capacity overflow) instead of exit 2"]
 fn huge_horizon_is_refused_without_panicking() {
     let dir = tempdir();
     std::fs::write(
@@ -659,7 +658,6 @@ fn huge_horizon_is_refused_without_panicking() {
 /// Solver settings are validated (exit 2) but the message names the key without its table
 /// (`tolerance = -1 is invalid`), unlike every other field (`invalid synthesis.horizon: ...`).
 #[test]
-#[ignore = "cli: errors in [solver] name `tolerance`, not `solver.tolerance`"]
 fn solver_errors_name_the_table() {
     let dir = tempdir();
     std::fs::write(

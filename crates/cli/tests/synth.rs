@@ -601,16 +601,19 @@ fn robust_infeasible_horizon_exits_3_and_writes_nothing() {
     assert_eq!(entries(dir.path()), ["cfg.toml"]);
 }
 
-/// `[solver] verbose = true` (accepted, though not in the README) makes Clarabel print its log to
-/// stdout, so `--json` no longer prints one JSON object.
+/// `[solver] verbose = true` makes Clarabel print its log to stdout, which would break the
+/// one-object contract of `--json`: the combination is refused as bad input.
 #[test]
-#[ignore = "cli: [solver] verbose = true puts the solver log on stdout and breaks --json"]
-fn json_output_stays_one_object_with_verbose_solver() {
+fn verbose_solver_with_json_is_refused() {
     let fx = paper_fixture();
     let dir = tempdir();
     let text = paper_config(&fx, 10, "l1", false, "") + "\n[solver]\nverbose = true\n";
     let cfg = write_config(dir.path(), &text);
     let run = sightline(dir.path(), &["synth", cfg, "--json"]);
+    assert_eq!(run.code, Some(2), "{}", run.describe());
+    assert!(run.stderr.contains("solver.verbose"), "{}", run.describe());
+    assert!(run.stdout.trim().is_empty(), "{}", run.describe());
+    // Without --json the log is welcome.
+    let run = sightline(dir.path(), &["synth", cfg]);
     assert_eq!(run.code, Some(0), "{}", run.describe());
-    assert_eq!(parse_json(&run.stdout)["status"], "optimal");
 }

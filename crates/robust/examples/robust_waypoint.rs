@@ -44,7 +44,12 @@ fn main() {
             };
             if let Ok(g) = std::env::var("GAMMA") {
                 let g: f64 = g.parse().unwrap();
-                let s = sightline_sls::synthesize(&p.at_gamma(g).unwrap(), &p.solver).unwrap();
+                let mut solver = p.solver.clone();
+                if let Ok(t) = std::env::var("TOL") {
+                    solver.tolerance = t.parse().unwrap();
+                }
+                solver.verbose = std::env::var("VERBOSE").is_ok();
+                let s = sightline_sls::synthesize(&p.at_gamma(g).unwrap(), &solver).unwrap();
                 println!("single gamma={g}: {} obj={} iters={} attempts={} redundant={} secs={:.4} vars={}", s.status, s.objective, s.diagnostics.iterations, s.diagnostics.attempts, s.diagnostics.redundant_rows, s.diagnostics.total_seconds, s.diagnostics.variables);
                 continue;
             }
@@ -55,7 +60,10 @@ fn main() {
             );
             if std::env::var("SHOW").is_ok() {
                 for s in &r.search {
-                    println!("   gamma={:.8} obj={:?} {}", s.gamma, s.objective, s.status);
+                    println!(
+                        "   gamma={:.8} obj={:?} {} iters={} attempts={} secs={:.3}",
+                        s.gamma, s.objective, s.status, s.iterations, s.attempts, s.seconds
+                    );
                 }
             }
         }

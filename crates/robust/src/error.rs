@@ -81,6 +81,15 @@ pub enum RobustError {
         /// The norm received.
         got: crate::norm::Norm,
     },
+    /// A computation that had to succeed for the result to exist did not (for example the
+    /// unconstrained synthesis of the necessity example); the detail says how it ended.
+    #[error("{stage} failed: {detail}")]
+    Numerical {
+        /// Which stage.
+        stage: &'static str,
+        /// Status and diagnosis.
+        detail: String,
+    },
     /// Invalid input to the synthesis layer (shapes, weights, horizon).
     #[error(transparent)]
     Synthesis(#[from] sightline_sls::SlsError),

@@ -276,12 +276,10 @@ pub struct NecessityConfig {
     pub dense_max_order: usize,
     /// Closed-loop simulation settings.
     pub simulation: SimulationConfig,
-    /// Conic solver settings (default: the `sightline_sls` defaults with `tolerance = 1e-9` and
-    /// `time_limit = 120` s). With the `sightline_sls` default `1e-8` the L1 norm of
-    /// `Phi_bar_xe` at `T = 200` carries about `3e-6` of solver noise summed over the near-zero
-    /// tail taps; at `1e-9` `S` agrees between `T = 60` and `T = 200` to `1e-7`. The finite time
-    /// limit replaces infinity, which JSON cannot hold (it serialises as `null` and does not
-    /// read back).
+    /// Conic solver settings (default: the `sightline_sls` defaults, `tolerance = 1e-9`). With
+    /// a tolerance of `1e-8` the L1 norm of `Phi_bar_xe` at `T = 200` carries about `3e-6` of
+    /// solver noise summed over the near-zero tail taps; at `1e-9` `S` agrees between `T = 60`
+    /// and `T = 200` to `1e-7`.
     pub solver: SolverSettings,
 }
 
@@ -298,7 +296,6 @@ impl Default for NecessityConfig {
             simulation: SimulationConfig::default(),
             solver: SolverSettings {
                 tolerance: 1e-9,
-                time_limit: 120.0,
                 ..SolverSettings::default()
             },
         }
@@ -524,8 +521,9 @@ pub struct NecessityReport {
 /// With a validated configuration these only happen on internal bugs (the conic solver rejecting
 /// well-formed data) or an eigenvalue iteration that does not converge.
 fn upstream(stage: &'static str, e: impl std::fmt::Display) -> RobustError {
-    RobustError::Index {
-        detail: format!("necessity example, {stage}: {e}"),
+    RobustError::Numerical {
+        stage,
+        detail: format!("necessity example: {e}"),
     }
 }
 
@@ -534,8 +532,7 @@ pub fn double_integrator_full_state(dt: f64) -> Result<StateSpace, RobustError> 
     crate::error::check_pos("dt", dt)?;
     let a = Mat::from_row_slice(2, 2, &[1.0, dt, 0.0, 1.0]);
     let b = Mat::from_row_slice(2, 1, &[0.0, 1.0]);
-    StateSpace::new(a, b, Mat::identity(2, 2), Some(Mat::identity(2, 2)))
-        .map_err(|e| upstream("plant", e))
+    StateSpace::new(a, b, Mat::identity(2, 2), Some(Mat::identity(2, 2))).map_err(RobustError::from)
 }
 
 /// The H2 problem with identity weights, with `||Phi_xe||_L1 <= alpha` when `alpha` is given.
@@ -561,7 +558,7 @@ pub fn h2_problem(
         None => vec![],
     };
     SynthesisProblem::new(sys.clone(), horizon, feedthrough, objective, constraints)
-        .map_err(|e| upstream("synthesis problem", e))
+        .map_err(RobustError::from)
 }
 
 /// `sum_t Phi_xe(t)`, the transfer function `Phi_xe(z)` at `z = 1`.
@@ -633,7 +630,7 @@ pub fn rank_one_loop_spectral_radius(phi_xe: &[Mat], d: &RankOne) -> Result<f64,
     for i in 1..t_max {
         comp[(i, i - 1)] = 1.0;
     }
-    sightline_lti::spectral_radius(&comp).map_err(|e| upstream("companion eigenvalues", e))
+    sightline_lti::spectral_radius(&comp).map_err(RobustError::from)
 }
 
 /// Method (b) for a general `J` (`p x n`): spectral radius of the `pT x pT` block companion matrix
@@ -669,7 +666,7 @@ pub fn loop_spectral_radius(phi_xe: &[Mat], j: &Mat) -> Result<f64, RobustError>
         comp.view_mut((i * p, (i - 1) * p), (p, p))
             .fill_with_identity();
     }
-    sightline_lti::spectral_radius(&comp).map_err(|e| upstream("block companion eigenvalues", e))
+    sightline_lti::spectral_radius(&comp).map_err(RobustError::from)
 }
 
 /// Method (a): spectral radius of the dense closed loop of the plant with output matrix `C + J`
@@ -691,13 +688,10 @@ pub fn dense_loop_spectral_radius(
         sys.b().clone(),
         sys.c() + j,
         Some(sys.h().clone()),
-    )
-    .map_err(|e| upstream("perturbed plant", e))?;
+    )?;
     let ctrl = realize(resp).to_dense();
-    let cl =
-        sightline_lti::closed_loop(&perturbed, &ctrl).map_err(|e| upstream("closed loop", e))?;
-    cl.spectral_radius()
-        .map_err(|e| upstream("closed-loop eigenvalues", e))
+    let cl = sightline_lti::closed_loop(&perturbed, &ctrl)?;
+    cl.spectral_radius().map_err(RobustError::from)
 }
 
 /// Run `sys` (no disturbance) with the SLS controller of `resp` and `y = C x + e(x)`,
@@ -803,7 +797,7 @@ impl Ctx<'_> {
     fn solve(&self, alpha: f64) -> Result<Solved, RobustError> {
         let c = self.config;
         let problem = h2_problem(&self.sys, c.horizon, c.feedthrough, Some(alpha))?;
-        let syn = synthesize(&problem, &c.solver).map_err(|e| upstream("synthesis", e))?;
+        let syn = synthesize(&problem, &c.solver)?;
         let resp = if syn.status.has_solution() {
             syn.response
         } else {
@@ -926,7 +920,7 @@ pub fn necessity_example(config: &NecessityConfig) -> Result<NecessityReport, Ro
     let (n, p) = (sys.n(), sys.p());
 
     let bar_problem = h2_problem(&sys, config.horizon, config.feedthrough, None)?;
-    let bar = synthesize(&bar_problem, &config.solver).map_err(|e| upstream("synthesis", e))?;
+    let bar = synthesize(&bar_problem, &config.solver)?;
     let bar_resp = match (&bar.response, bar.status.has_solution()) {
         (Some(r), true) => r.clone(),
         _ => {

@@ -28,7 +28,7 @@
 //! solved exactly as one LP ([`sightline_sls::minimize_ratio`]). Above it the feasible set grows
 //! with `gamma` while the objective's `e`-columns grow linearly, so `f` falls steeply just above
 //! `gamma_min` and then rises. The search works in `u = log10(gamma/gamma_min - 1)`: a coarse grid
-//! (one point per decade), then refinement around the best point: each round evaluates the
+//! (`u = -3, -2.2, ..., 1`, extended downwards or upwards while its best point is at an end), then refinement around the best point: each round evaluates the
 //! vertex of the parabola through the best point and its neighbours and the midpoint of the
 //! wider side (two solves, in parallel), until the bracket or the objective's variation over it
 //! is below tolerance. Every evaluated `(gamma, objective)` is returned.
@@ -86,7 +86,7 @@ pub struct SearchSettings {
     pub gamma_max: Option<f64>,
     /// Stop when the bracket in `log10(gamma/gamma_min - 1)` is narrower than this [1e-4].
     pub log_width: f64,
-    /// ... or when the objective varies by less than this (relative) over the bracket [1e-8].
+    /// ... or when the objective varies by less than this (relative) over the bracket [1e-7].
     pub objective_flatness: f64,
     /// Hard cap on the number of evaluations [60].
     pub max_evaluations: usize,
@@ -347,6 +347,12 @@ pub struct SearchPoint {
     pub objective: Option<f64>,
     /// Status of that solve.
     pub status: SynthesisStatus,
+    /// Interior-point iterations (summed over retries).
+    pub iterations: u32,
+    /// Solver runs (1, or more after retries).
+    pub attempts: u32,
+    /// Wall time of that solve (seconds).
+    pub seconds: f64,
 }
 
 /// Result of [`robust_synthesis`].
@@ -389,6 +395,9 @@ fn evaluate(problem: &RobustProblem, gamma: f64) -> Result<Eval, RobustError> {
             gamma,
             objective,
             status: s.status,
+            iterations: s.diagnostics.iterations,
+            attempts: s.diagnostics.attempts,
+            seconds: s.diagnostics.total_seconds,
         },
         response: s.response,
     })
@@ -474,7 +483,10 @@ pub fn robust_synthesis(problem: &RobustProblem) -> Result<RobustSynthesis, Robu
             us.iter().map(|&u| evaluate(problem, gamma_of(u))).collect()
         }
     };
-    let mut grid: Vec<f64> = (-6..=1).map(f64::from).collect();
+    // Coarse grid, 0.8 decades apart from d = 1e-3 to d = 10. Points much closer to gamma_min
+    // are slow to solve (the feasible set shrinks to a point) and rarely optimal; they are
+    // visited only when the best grid point is the lowest one.
+    let mut grid: Vec<f64> = (0..6).map(|i| -3.0 + 0.8 * f64::from(i)).collect();
     if let Some(um) = u_max {
         grid.retain(|&u| u < um);
         grid.push(um);
@@ -483,17 +495,23 @@ pub fn robust_synthesis(problem: &RobustProblem) -> Result<RobustSynthesis, Robu
         let res = run_batch(pair)?;
         evals.extend(pair.iter().copied().zip(res));
     }
-    // Extend upwards while the best point is the last one (no gamma_max).
-    while u_max.is_none() && evals.len() < problem.search.max_evaluations {
+    // Extend downwards while the best point is the lowest one, and upwards (without gamma_max)
+    // while it is the highest one.
+    while evals.len() + 2 <= problem.search.max_evaluations {
         let (ibest, _) = best(&evals);
-        let ulast = evals
+        let ub = evals[ibest].0;
+        let ulo = evals.iter().map(|(u, _)| *u).fold(f64::INFINITY, f64::min);
+        let uhi = evals
             .iter()
             .map(|(u, _)| *u)
             .fold(f64::NEG_INFINITY, f64::max);
-        if evals[ibest].0 < ulast || ulast >= 8.0 {
+        let next = if ub == ulo && ulo > -9.0 {
+            [ulo - 1.0, ulo - 2.0]
+        } else if ub == uhi && u_max.is_none() && uhi < 8.0 {
+            [uhi + 1.0, uhi + 2.0]
+        } else {
             break;
-        }
-        let next = [ulast + 1.0, ulast + 2.0];
+        };
         let res = run_batch(&next)?;
         evals.extend(next.iter().copied().zip(res));
     }

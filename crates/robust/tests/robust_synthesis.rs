@@ -123,7 +123,7 @@ fn gamma_min_and_search_match_or_beat_reference() {
         );
         // The search never reports a gamma below gamma_min, and records every evaluation.
         assert!(r.gamma.unwrap() > gm);
-        assert!(r.search.len() + 1 <= r.solves);
+        assert!(r.search.len() < r.solves);
         assert!(r.search.iter().any(|s| s.gamma == r.gamma.unwrap()));
         // The certificate holds, and its (exact) bound is no larger than the searched gamma.
         let cert = r.certificate.as_ref().unwrap();
@@ -170,7 +170,21 @@ fn search_is_identical_for_any_thread_count() {
             .install(|| robust_synthesis(&p).unwrap())
     };
     let (a, b) = (run(1), run(2));
-    assert_eq!(a.search, b.search);
+    // Everything but wall times must agree bit for bit.
+    let key = |r: &RobustSynthesis| {
+        r.search
+            .iter()
+            .map(|p| {
+                (
+                    p.gamma.to_bits(),
+                    p.objective.map(f64::to_bits),
+                    p.status,
+                    p.iterations,
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(key(&a), key(&b));
     assert_eq!(a.gamma, b.gamma);
     assert_eq!(a.objective, b.objective);
 }

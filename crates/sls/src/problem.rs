@@ -159,6 +159,12 @@ impl NormConstraint {
     }
 }
 
+/// Largest accepted FIR horizon.
+pub const MAX_HORIZON: usize = 100_000;
+
+/// Largest accepted number of response variables `T (n+m)(n+p)` of a program.
+pub const MAX_RESPONSE_VARIABLES: f64 = 2e6;
+
 /// A complete FIR synthesis problem.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SynthesisProblem {
@@ -204,6 +210,20 @@ impl SynthesisProblem {
             });
         }
         let (n, m, p) = (self.system.n(), self.system.m(), self.system.p());
+        // Refuse programs too large to build rather than running out of memory: the response
+        // alone has (n + m)(n + p) variables per tap.
+        let per_tap = (n + m) * (n + p);
+        let variables = (self.horizon as f64) * per_tap as f64;
+        if self.horizon > MAX_HORIZON || variables > MAX_RESPONSE_VARIABLES {
+            let limit = (MAX_RESPONSE_VARIABLES / per_tap as f64)
+                .min(MAX_HORIZON as f64)
+                .floor();
+            return Err(SlsError::InvalidParameter {
+                what: "horizon".into(),
+                value: self.horizon as f64,
+                expected: format!("at most {limit} for this plant ((n+m)(n+p) = {per_tap} response variables per tap; the limit keeps the program below {MAX_RESPONSE_VARIABLES:e} response variables)"),
+            });
+        }
         let check_block = |b: &Block| -> Result<(), SlsError> {
             if b.left.ncols() != n + m || b.left.nrows() == 0 {
                 return Err(SlsError::DimensionMismatch {

@@ -33,25 +33,26 @@ use serde::{Deserialize, Serialize};
 use sightline_lti::StateSpace;
 use std::time::Instant;
 
-/// Solver settings. Defaults are in brackets.
+/// Solver settings (the default of each field is given in its description).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SolverSettings {
-    /// Interior-point iteration limit [200].
+    /// Interior-point iteration limit. Default: 200.
     pub max_iter: u32,
-    /// Wall-clock limit per solve in seconds [`f64::INFINITY`: none].
-    pub time_limit: f64,
-    /// Clarabel's feasibility and relative/absolute gap tolerances [1e-8].
+    /// Wall-clock limit per solve in seconds. Default: none.
+    pub time_limit: Option<f64>,
+    /// Clarabel's feasibility and relative/absolute gap tolerances. Default: 1e-9 (at 1e-8 the
+    /// robust programs' objectives are only good to about 1e-6, relative).
     pub tolerance: f64,
     /// Largest achievability residual accepted by the post-solve verification, relative to
-    /// `max(1, max |Phi|)` [1e-6].
+    /// `max(1, max |Phi|)`. Default: 1e-6.
     pub verify_tolerance: f64,
-    /// Use iterative refinement of the KKT solves from the first attempt [false: only when
-    /// the first attempt does not reach `Solved`].
+    /// Use iterative refinement of the KKT solves from the first attempt. Default: false (it is
+    /// used only when the first attempt does not reach `Solved`).
     pub iterative_refinement: bool,
-    /// Exploit identical independent subsystems ([`crate::structure`]) [true].
+    /// Exploit identical independent subsystems (see the `structure` module). Default: true.
     pub exploit_structure: bool,
-    /// Print Clarabel's iteration log to stdout [false].
+    /// Print Clarabel's iteration log to stdout. Default: false.
     pub verbose: bool,
 }
 
@@ -59,8 +60,8 @@ impl Default for SolverSettings {
     fn default() -> Self {
         Self {
             max_iter: 200,
-            time_limit: f64::INFINITY,
-            tolerance: 1e-8,
+            time_limit: None,
+            tolerance: 1e-9,
             verify_tolerance: 1e-6,
             iterative_refinement: false,
             exploit_structure: true,
@@ -200,7 +201,7 @@ fn solve_once(
     let csettings = DefaultSettingsBuilder::default()
         .verbose(settings.verbose)
         .max_iter(settings.max_iter)
-        .time_limit(settings.time_limit)
+        .time_limit(settings.time_limit.unwrap_or(f64::INFINITY))
         .tol_feas(tol)
         .tol_gap_abs(tol)
         .tol_gap_rel(tol)
@@ -515,8 +516,10 @@ fn validate_settings(s: &SolverSettings) -> Result<(), SlsError> {
             "a number > 0, for example 1e-6",
         ));
     }
-    if s.time_limit.is_nan() || s.time_limit <= 0.0 {
-        return Err(bad("time_limit", s.time_limit, "seconds > 0 (or infinity)"));
+    if let Some(t) = s.time_limit {
+        if t.is_nan() || t <= 0.0 {
+            return Err(bad("time_limit", t, "seconds > 0 (omit it for no limit)"));
+        }
     }
     if s.max_iter == 0 {
         return Err(bad("max_iter", 0.0, "an integer >= 1"));
