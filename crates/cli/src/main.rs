@@ -1,7 +1,7 @@
 //! `sightline`: perception-based control with guarantees.
 
 use clap::{Parser, Subcommand};
-use sightline::commands::{bench, certify, robust, synth};
+use sightline::commands::{bench, certify, necessity, robust, synth};
 use sightline::config::Config;
 use sightline::{exit, presets, CliError};
 use std::path::PathBuf;
@@ -59,6 +59,21 @@ enum Command {
         #[arg(long)]
         nominal_closeness: Option<f64>,
         /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The Section 4.4 example: the robustness condition is necessary as well as sufficient.
+    Necessity {
+        /// Sampling time of the double integrator.
+        #[arg(long, default_value_t = 0.5)]
+        dt: f64,
+        /// FIR horizon.
+        #[arg(long, default_value_t = 200)]
+        horizon: usize,
+        /// Controller with feedthrough (default: strictly proper, as in the paper).
+        #[arg(long)]
+        feedthrough: bool,
+        /// Print one JSON object (with `phi_xe_l1`, `slope` and `table`).
         #[arg(long)]
         json: bool,
     },
@@ -225,6 +240,20 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             } else {
                 exit::NOT_CERTIFIED
             })
+        }
+        Command::Necessity {
+            dt,
+            horizon,
+            feedthrough,
+            json,
+        } => {
+            let rep = necessity::run(dt, horizon, feedthrough)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rep).expect("json"));
+            } else {
+                print!("{}", necessity::print_human(&rep));
+            }
+            Ok(exit::OK)
         }
         Command::Bench { runs, quick, json } => {
             if runs == 0 {

@@ -2,5 +2,6 @@
 
 pub mod bench;
 pub mod certify;
+pub mod necessity;
 pub mod robust;
 pub mod synth;
