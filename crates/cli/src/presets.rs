@@ -15,9 +15,11 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("paper-waypoint-robust", PAPER_WAYPOINT_ROBUST),
 ];
 
-/// The `paper-waypoint` preset.
-pub const PAPER_WAYPOINT: &str = r#"# The paper's 2D double integrator (dt = 0.1) in waypoint tracking-error form.
-[system]
+/// The plant and cost shared by the paper presets (a string literal, so presets can be
+/// assembled with `concat!`).
+macro_rules! paper_plant {
+    () => {
+        r#"[system]
 a = [[1.0, 0.1, 0.0, 0.0],
      [0.0, 1.0, 0.0, 0.0],
      [0.0, 0.0, 1.0, 0.1],
@@ -41,7 +43,15 @@ q = [[1.0, 0.0, 0.0, 0.0],
 r = [[1.0, 0.0],
      [0.0, 1.0]]
 
-[noise]
+"#
+    };
+}
+
+/// The `paper-waypoint` preset.
+pub const PAPER_WAYPOINT: &str = concat!(
+    "# The paper's 2D double integrator (dt = 0.1) in waypoint tracking-error form.\n",
+    paper_plant!(),
+    r#"[noise]
 eps_w = 1.0
 eps_e = 1.0
 
@@ -49,35 +59,14 @@ eps_e = 1.0
 objective = "l1"
 horizon = 200
 feedthrough = false
-"#;
+"#
+);
 
 /// The `paper-waypoint-robust` preset.
-pub const PAPER_WAYPOINT_ROBUST: &str = r#"# The paper's waypoint problem with the robust program of Section 4.3.
-[system]
-a = [[1.0, 0.1, 0.0, 0.0],
-     [0.0, 1.0, 0.0, 0.0],
-     [0.0, 0.0, 1.0, 0.1],
-     [0.0, 0.0, 0.0, 1.0]]
-b = [[0.0, 0.0],
-     [1.0, 0.0],
-     [0.0, 0.0],
-     [0.0, 1.0]]
-c = [[1.0, 0.0, 0.0, 0.0],
-     [0.0, 0.0, 1.0, 0.0]]
-h = [[-1.0, 0.0],
-     [0.0, 0.0],
-     [0.0, -1.0],
-     [0.0, 0.0]]
-
-[cost]
-q = [[1.0, 0.0, 0.0, 0.0],
-     [0.0, 1.0, 0.0, 0.0],
-     [0.0, 0.0, 1.0, 0.0],
-     [0.0, 0.0, 0.0, 1.0]]
-r = [[1.0, 0.0],
-     [0.0, 1.0]]
-
-[synthesis]
+pub const PAPER_WAYPOINT_ROBUST: &str = concat!(
+    "# The paper's waypoint problem with the robust program of Section 4.3.\n",
+    paper_plant!(),
+    r#"[synthesis]
 objective = "l1"
 horizon = 200
 feedthrough = false
@@ -88,7 +77,8 @@ r0 = 0.05
 radius = 1.0
 delta_ref = 0.01
 r_ref = 0.05
-"#;
+"#
+);
 
 /// The TOML text of a preset, or a usage error listing the names.
 pub fn preset(name: &str) -> Result<&'static str, crate::CliError> {

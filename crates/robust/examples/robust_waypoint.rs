@@ -3,19 +3,9 @@ use sightline_lti::Mat;
 use sightline_robust::synthesis::*;
 
 fn main() {
-    let dt = 0.1;
-    let mut a = Mat::zeros(4, 4);
-    let mut b = Mat::zeros(4, 2);
-    let mut c = Mat::zeros(2, 4);
-    for ax in 0..2 {
-        a[(2 * ax, 2 * ax)] = 1.0;
-        a[(2 * ax, 2 * ax + 1)] = dt;
-        a[(2 * ax + 1, 2 * ax + 1)] = 1.0;
-        b[(2 * ax + 1, ax)] = 1.0;
-        c[(ax, 2 * ax)] = 1.0;
-    }
-    let h = -c.transpose();
-    let sys = sightline_lti::StateSpace::new(a, b, c, Some(h)).unwrap();
+    use sightline_lti::models::{double_integrator, tracking_error_form, InputScaling};
+    let plant = double_integrator(2, 0.1, InputScaling::Unit).unwrap();
+    let sys = tracking_error_form(&plant).unwrap();
     let t: usize = std::env::args()
         .nth(1)
         .map(|s| s.parse().unwrap())

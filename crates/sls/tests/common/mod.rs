@@ -8,19 +8,9 @@ use sightline_sls::problem::{Block, Objective, SynthesisProblem};
 
 /// The paper's 2D double integrator in tracking-error form (dt = 0.1, B = [0; 1] per axis).
 pub fn paper_waypoint() -> StateSpace {
-    let dt = 0.1;
-    let mut a = Mat::zeros(4, 4);
-    let mut b = Mat::zeros(4, 2);
-    let mut c = Mat::zeros(2, 4);
-    for ax in 0..2 {
-        a[(2 * ax, 2 * ax)] = 1.0;
-        a[(2 * ax, 2 * ax + 1)] = dt;
-        a[(2 * ax + 1, 2 * ax + 1)] = 1.0;
-        b[(2 * ax + 1, ax)] = 1.0;
-        c[(ax, 2 * ax)] = 1.0;
-    }
-    let h = -c.transpose();
-    StateSpace::new(a, b, c, Some(h)).unwrap()
+    use sightline_lti::models::{double_integrator, tracking_error_form, InputScaling};
+    let plant = double_integrator(2, 0.1, InputScaling::Unit).unwrap();
+    tracking_error_form(&plant).unwrap()
 }
 
 /// One-axis double integrator with full state measurement and H = I (noise excites every mode).
