@@ -1,0 +1,565 @@
+//! Settings of the synthetic experiment, loadable from TOML, validated before any work starts.
+//!
+//! Every field has a default (in brackets in its doc line); a TOML file only names what it
+//! changes, and unknown keys are rejected (`deny_unknown_fields`), so a typo is an error, not a
+//! silently ignored option. Example:
+//!
+//! ```toml
+//! seed = 7
+//! [rollouts]
+//! count = 50
+//! [error_model]
+//! radius = 0.3          # omit for the automatic rule
+//! ```
+
+use serde::{Deserialize, Serialize};
+use sightline_vision::{CameraConfig, CircleReference, FieldOfView};
+
+use crate::error::{invalid, SimError};
+
+/// The whole experiment of Section 5 (synthetic images), stage by stage.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SyntheticConfig {
+    /// Base seed [0]. Every random choice uses a seed derived from it and a fixed purpose tag
+    /// (see [`SyntheticConfig::seeds`]), so one number reproduces the whole run.
+    pub seed: u64,
+    /// The synthetic camera.
+    pub camera: CameraSettings,
+    /// The nominal circular reference (training and rollouts).
+    pub reference: ReferenceSettings,
+    /// Training data and the ridge perception map.
+    pub training: TrainingSettings,
+    /// The data-dependent error model `(R0, S, r)` and the error profile.
+    pub error_model: ErrorModelSettings,
+    /// The four controllers.
+    pub synthesis: SynthesisSettings,
+    /// Closed-loop rollouts.
+    pub rollouts: RolloutSettings,
+    /// Optional artefacts.
+    pub output: OutputSettings,
+}
+
+/// The blurry-circle camera (`sightline_vision::CameraConfig` with defaults for every field).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraSettings {
+    /// Image width in pixels [64].
+    pub width: usize,
+    /// Image height in pixels [64].
+    pub height: usize,
+    /// World interval `[x_min, x_max]` shown by the image [`[-2, 2]`].
+    pub fov_x: [f64; 2],
+    /// World interval `[y_min, y_max]` shown by the image [`[-2, 2]`].
+    pub fov_y: [f64; 2],
+    /// Blob standard deviation in world units [0.2].
+    pub sigma: f64,
+    /// Peak brightness [1].
+    pub intensity: f64,
+    /// Standard deviation of i.i.d. Gaussian pixel noise [0]. With 0 the loop uses the exact
+    /// separable render-and-predict identity; with noise it renders full images.
+    pub pixel_noise_std: f64,
+}
+
+impl Default for CameraSettings {
+    fn default() -> Self {
+        let c = CameraConfig::default();
+        Self {
+            width: c.width,
+            height: c.height,
+            fov_x: c.fov.x,
+            fov_y: c.fov.y,
+            sigma: c.sigma,
+            intensity: c.intensity,
+            pixel_noise_std: c.pixel_noise_std,
+        }
+    }
+}
+
+impl CameraSettings {
+    /// The vision crate's camera configuration.
+    pub fn to_camera_config(&self) -> CameraConfig {
+        CameraConfig {
+            width: self.width,
+            height: self.height,
+            fov: FieldOfView {
+                x: self.fov_x,
+                y: self.fov_y,
+            },
+            sigma: self.sigma,
+            intensity: self.intensity,
+            pixel_noise_std: self.pixel_noise_std,
+        }
+    }
+}
+
+/// The nominal reference `r_k = center + radius (cos(2 pi k/period), sin(2 pi k/period))`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReferenceSettings {
+    /// Centre [`[0, 0]`].
+    pub center: [f64; 2],
+    /// Radius [1].
+    pub radius: f64,
+    /// Steps per revolution [100] (10 s at `dt = 0.1`).
+    pub period: usize,
+}
+
+impl Default for ReferenceSettings {
+    fn default() -> Self {
+        let c = CircleReference::default();
+        Self {
+            center: c.center,
+            radius: c.radius,
+            period: c.period,
+        }
+    }
+}
+
+impl ReferenceSettings {
+    /// The vision crate's reference.
+    pub fn to_circle(&self) -> CircleReference {
+        CircleReference {
+            center: self.center,
+            radius: self.radius,
+            period: self.period,
+        }
+    }
+}
+
+/// Training data (Section 5): the double integrator under LQR state feedback tracking
+/// `r + v`, `||v_k||_inf <= perturbation`, and the ridge map fitted on it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainingSettings {
+    /// Time step `dt` of the double integrator [0.1].
+    pub dt: f64,
+    /// Training trajectories (fit the map) [4].
+    pub trajectories: usize,
+    /// Validation trajectories (choose the ridge weight) [2].
+    pub validation_trajectories: usize,
+    /// Hold-out trajectories (test errors for the error profile) [4].
+    pub holdout_trajectories: usize,
+    /// Steps per trajectory [100] (one revolution of the default reference).
+    pub steps: usize,
+    /// Bound `b` of the uniform perturbation `||v_k||_inf <= b` [0.1].
+    pub perturbation: f64,
+    /// LQR state weight `q` (`Q = q I`) of the data-collecting controller [1].
+    pub lqr_q: f64,
+    /// LQR input weight `rho` (`R = rho I`) [1].
+    pub lqr_r: f64,
+    /// Ridge weights tried; the one with the smallest validation MSE is used
+    /// [9 log-spaced values 1e-6 .. 1e2].
+    pub lambdas: Vec<f64>,
+}
+
+impl Default for TrainingSettings {
+    fn default() -> Self {
+        Self {
+            dt: 0.1,
+            trajectories: 4,
+            validation_trajectories: 2,
+            holdout_trajectories: 4,
+            steps: 100,
+            perturbation: 0.1,
+            lqr_q: 1.0,
+            lqr_r: 1.0,
+            lambdas: sightline_vision::RidgeSettings::default().lambdas,
+        }
+    }
+}
+
+/// The error model in position space (the image depends on the position only).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ErrorModelSettings {
+    /// Radius `r` of the balls around training positions in which the slope is estimated and
+    /// the slope bound is assumed. Omitted [default]: the automatic rule picks, among
+    /// `radius_candidates`, the radius whose robust program has the smallest `gamma_min` (one
+    /// exact linear-fractional solve per candidate); ties and the all-infeasible case go to the
+    /// smallest robustness-row left-hand side (reported).
+    pub radius: Option<f64>,
+    /// Candidates of the automatic radius rule [`[0.1, 0.2, 0.3, 0.5]`] (world units).
+    pub radius_candidates: Vec<f64>,
+    /// Grid points per axis of each ball for the slope estimate [16]: a `m x m` cell-centre grid
+    /// is an `eps`-cover with `eps = r/m` (Prop. 3.2).
+    pub grid_points_per_axis: usize,
+    /// Largest number of training positions whose balls are sampled [200]; with more, an evenly
+    /// strided subset (every `ceil(N/200)`-th point) is used. `R0` always uses all of them.
+    pub max_slope_points: usize,
+    /// Positions drawn uniformly over the field of view as far test points of the error
+    /// profile (in addition to the hold-out trajectories) [2000].
+    pub test_points: usize,
+    /// Bin width (world units) of the binned maximum in the error profile [0.02].
+    pub profile_bin_width: f64,
+}
+
+impl Default for ErrorModelSettings {
+    fn default() -> Self {
+        Self {
+            radius: None,
+            radius_candidates: vec![0.1, 0.2, 0.3, 0.5],
+            grid_points_per_axis: 16,
+            max_slope_points: 200,
+            test_points: 2000,
+            profile_bin_width: 0.02,
+        }
+    }
+}
+
+/// The four controllers on the waypoint-tracking plant (tracking-error form, `H = -C^T`,
+/// `Q = I`, `R = I`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SynthesisSettings {
+    /// FIR horizon `T` [200].
+    pub horizon: usize,
+    /// Controller feedthrough (`u_k` may use `y_k`) [false: strictly proper, the paper's eq. 7].
+    pub feedthrough: bool,
+    /// Sensor-noise scale `eps_e` assumed by the nominal designs [omitted: `R0`, the naive
+    /// assumption that the map is as accurate everywhere as on its training data].
+    pub nominal_eps_e: Option<f64>,
+    /// Interior-point iteration limit of every conic solve [200].
+    pub max_iter: u32,
+    /// Velocity scale `s` of the synthesis coordinates `x' = diag(1, s, 1, s) x` [0.1].
+    ///
+    /// The perception error depends on the position only, so Theorem 4.1 needs only
+    /// `||C Phi_xe||` (position rows); the robust program bounds the full `||Phi_xe||_L1`,
+    /// velocity rows included, which in the original units (`s = 1`, the paper's plant) are
+    /// about `1/dt` times the position rows and dominate. In scaled coordinates the velocity
+    /// rows count `s`-fold, so `||T Phi_xe|| >= ||C Phi_xe||` for every `s > 0`: the certificate
+    /// stays valid, and less conservative for small `s`. `Q'^1/2 = T^-1` keeps the objective
+    /// exactly the paper's `Q = I`, and the controller's map `y -> u` does not depend on the
+    /// coordinates.
+    pub velocity_scale: f64,
+}
+
+impl Default for SynthesisSettings {
+    fn default() -> Self {
+        Self {
+            horizon: 200,
+            feedthrough: false,
+            nominal_eps_e: None,
+            max_iter: 200,
+            velocity_scale: 0.1,
+        }
+    }
+}
+
+/// Closed-loop rollouts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RolloutSettings {
+    /// Rollouts per controller [200].
+    pub count: usize,
+    /// Steps per rollout [200] (two revolutions of the default reference).
+    pub steps: usize,
+    /// Initial position drawn uniformly in `r_0 +- a` per axis, at rest [0.02]. Covered by the
+    /// certificate as a waypoint step `w_{-1}` (so `Delta_ref >= a`).
+    pub initial_position_perturbation: f64,
+    /// Per-rollout constant offset of the reference, uniform in `+- a` per axis [0.02]; adds `a`
+    /// to `r_ref`.
+    pub reference_offset: f64,
+    /// Per-step i.i.d. uniform perturbation of the reference, `+- b` per axis [0]; adds `2 b`
+    /// to `Delta_ref` and `b` to `r_ref`.
+    pub reference_noise: f64,
+    /// Stop a rollout when its position leaves the field of view [false: keep going, the image
+    /// is then the (mostly black) image of the true position and the step is flagged].
+    pub stop_on_left_view: bool,
+}
+
+impl Default for RolloutSettings {
+    fn default() -> Self {
+        Self {
+            count: 200,
+            steps: 200,
+            initial_position_perturbation: 0.02,
+            reference_offset: 0.02,
+            reference_noise: 0.0,
+            stop_on_left_view: false,
+        }
+    }
+}
+
+/// Whether the training dataset is saved as `.npz`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SaveDataset {
+    /// Save when the training images take at most 16 MiB [default].
+    #[default]
+    Auto,
+    /// Always save.
+    Always,
+    /// Never save.
+    Never,
+}
+
+/// Optional artefacts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OutputSettings {
+    /// Training dataset (`training_dataset.npz`: states, images, labels) [auto].
+    pub save_dataset: SaveDataset,
+    /// The fitted map as JSON (`perception_map.json`) [true].
+    pub save_map: bool,
+}
+
+impl Default for OutputSettings {
+    fn default() -> Self {
+        Self {
+            save_dataset: SaveDataset::Auto,
+            save_map: true,
+        }
+    }
+}
+
+/// The seeds of every random choice, derived from [`SyntheticConfig::seed`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Seeds {
+    /// Training trajectories.
+    pub training: u64,
+    /// Validation trajectories.
+    pub validation: u64,
+    /// Hold-out trajectories.
+    pub holdout: u64,
+    /// Pixel noise of the datasets (if any).
+    pub pixel_noise: u64,
+    /// Far test points of the error profile.
+    pub test_points: u64,
+    /// Rollouts: rollout `i` uses `ChaCha8Rng::seed_from_u64(rollouts)` on stream `i`.
+    pub rollouts: u64,
+}
+
+/// SplitMix64 finaliser: a bijective mix of 64 bits.
+fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Largest number of recorded rollout steps (count x steps x 4 controllers).
+pub const MAX_RECORDED_STEPS: u128 = 50_000_000;
+
+fn finite(field: &'static str, v: f64) -> Result<f64, SimError> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(invalid(field, v, "a finite number"))
+    }
+}
+
+fn positive(field: &'static str, v: f64) -> Result<f64, SimError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(invalid(field, v, "a finite number > 0"))
+    }
+}
+
+fn nonneg(field: &'static str, v: f64) -> Result<f64, SimError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(invalid(field, v, "a finite number >= 0"))
+    }
+}
+
+fn at_least(field: &'static str, v: usize, min: usize) -> Result<usize, SimError> {
+    if v >= min {
+        Ok(v)
+    } else {
+        Err(invalid(field, v, format!("an integer >= {min}")))
+    }
+}
+
+impl SyntheticConfig {
+    /// Parses a TOML document (unknown keys are errors; omitted keys take their defaults) and
+    /// validates it.
+    pub fn from_toml_str(text: &str) -> Result<Self, SimError> {
+        let cfg: SyntheticConfig = toml::from_str(text).map_err(|e| SimError::ConfigParse {
+            message: e.to_string(),
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// The derived seeds: `mix(seed ^ mix(tag))` with a fixed tag per purpose.
+    pub fn seeds(&self) -> Seeds {
+        let d = |tag: u64| mix(self.seed ^ mix(tag));
+        Seeds {
+            training: d(1),
+            validation: d(2),
+            holdout: d(3),
+            pixel_noise: d(4),
+            test_points: d(5),
+            rollouts: d(6),
+        }
+    }
+
+    /// Checks every field before any work starts; the error names the field, its value and what
+    /// would fix it.
+    pub fn validate(&self) -> Result<(), SimError> {
+        let c = &self.camera;
+        at_least("camera.width", c.width, 1)?;
+        at_least("camera.height", c.height, 1)?;
+        if c.width.checked_mul(c.height).is_none_or(|p| p > 1 << 24) {
+            return Err(invalid(
+                "camera.width * camera.height",
+                format!("{} * {}", c.width, c.height),
+                "at most 2^24 pixels",
+            ));
+        }
+        for (field, [lo, hi]) in [("camera.fov_x", c.fov_x), ("camera.fov_y", c.fov_y)] {
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err(invalid(
+                    field,
+                    format!("[{lo}, {hi}]"),
+                    "a finite interval [min, max] with min < max",
+                ));
+            }
+        }
+        positive("camera.sigma", c.sigma)?;
+        positive("camera.intensity", c.intensity)?;
+        nonneg("camera.pixel_noise_std", c.pixel_noise_std)?;
+
+        let r = &self.reference;
+        finite("reference.center[0]", r.center[0])?;
+        finite("reference.center[1]", r.center[1])?;
+        nonneg("reference.radius", r.radius)?;
+        at_least("reference.period", r.period, 1)?;
+
+        let t = &self.training;
+        positive("training.dt", t.dt)?;
+        at_least("training.trajectories", t.trajectories, 1)?;
+        at_least("training.validation_trajectories", t.validation_trajectories, 1)?;
+        at_least("training.holdout_trajectories", t.holdout_trajectories, 1)?;
+        at_least("training.steps", t.steps, 1)?;
+        nonneg("training.perturbation", t.perturbation)?;
+        positive("training.lqr_q", t.lqr_q)?;
+        positive("training.lqr_r", t.lqr_r)?;
+        if t.lambdas.is_empty() {
+            return Err(invalid(
+                "training.lambdas",
+                "[]",
+                "at least one ridge weight > 0",
+            ));
+        }
+        for &l in &t.lambdas {
+            positive("training.lambdas entry", l)?;
+        }
+        let samples = (t.trajectories + t.validation_trajectories + t.holdout_trajectories)
+            .checked_mul(t.steps + 1)
+            .and_then(|n| n.checked_mul(c.width * c.height));
+        if samples.is_none_or(|s| s > 1 << 30) {
+            return Err(invalid(
+                "training.trajectories * training.steps",
+                format!("{} * {}", t.trajectories, t.steps),
+                "at most 2^30 rendered pixels over all splits; use fewer or shorter trajectories",
+            ));
+        }
+
+        let e = &self.error_model;
+        if let Some(rad) = e.radius {
+            positive("error_model.radius", rad)?;
+        } else {
+            if e.radius_candidates.is_empty() {
+                return Err(invalid(
+                    "error_model.radius_candidates",
+                    "[]",
+                    "at least one radius > 0 (or set error_model.radius)",
+                ));
+            }
+            for &rad in &e.radius_candidates {
+                positive("error_model.radius_candidates entry", rad)?;
+            }
+        }
+        at_least("error_model.grid_points_per_axis", e.grid_points_per_axis, 1)?;
+        if e.grid_points_per_axis > 1000 {
+            return Err(invalid(
+                "error_model.grid_points_per_axis",
+                e.grid_points_per_axis,
+                "at most 1000 (10^6 points per ball)",
+            ));
+        }
+        at_least("error_model.max_slope_points", e.max_slope_points, 1)?;
+        if e.test_points > 10_000_000 {
+            return Err(invalid(
+                "error_model.test_points",
+                e.test_points,
+                "at most 10^7",
+            ));
+        }
+        positive("error_model.profile_bin_width", e.profile_bin_width)?;
+
+        let s = &self.synthesis;
+        at_least("synthesis.horizon", s.horizon, 2)?;
+        if s.horizon > 2000 {
+            return Err(invalid(
+                "synthesis.horizon",
+                s.horizon,
+                "at most 2000 taps",
+            ));
+        }
+        if let Some(eps) = s.nominal_eps_e {
+            positive("synthesis.nominal_eps_e", eps)?;
+        }
+        if !(s.velocity_scale.is_finite() && s.velocity_scale >= 1e-3 && s.velocity_scale <= 1e3) {
+            return Err(invalid(
+                "synthesis.velocity_scale",
+                s.velocity_scale,
+                "a number in [1e-3, 1e3] (1 is the paper's coordinates)",
+            ));
+        }
+        if s.max_iter == 0 {
+            return Err(invalid("synthesis.max_iter", 0, "an integer >= 1"));
+        }
+
+        let ro = &self.rollouts;
+        at_least("rollouts.count", ro.count, 1)?;
+        at_least("rollouts.steps", ro.steps, 1)?;
+        if (ro.count as u128) * (ro.steps as u128) * 4 > MAX_RECORDED_STEPS {
+            return Err(invalid(
+                "rollouts.count * rollouts.steps",
+                format!("{} * {}", ro.count, ro.steps),
+                format!(
+                    "at most {} recorded steps over the four controllers",
+                    MAX_RECORDED_STEPS
+                ),
+            ));
+        }
+        nonneg(
+            "rollouts.initial_position_perturbation",
+            ro.initial_position_perturbation,
+        )?;
+        nonneg("rollouts.reference_offset", ro.reference_offset)?;
+        nonneg("rollouts.reference_noise", ro.reference_noise)?;
+
+        // The references (training: circle + perturbation; rollouts: circle + offset + noise,
+        // initial positions) must lie inside the camera's field of view, or the map is trained
+        // and asked about positions the camera cannot see.
+        let margin = t
+            .perturbation
+            .max(ro.reference_offset + ro.reference_noise)
+            .max(ro.reference_offset + ro.initial_position_perturbation);
+        for (axis, field, [lo, hi]) in [
+            (0, "reference (x extent)", c.fov_x),
+            (1, "reference (y extent)", c.fov_y),
+        ] {
+            let a = r.center[axis] - r.radius - margin;
+            let b = r.center[axis] + r.radius + margin;
+            if a < lo || b > hi {
+                return Err(invalid(
+                    field,
+                    format!("[{a}, {b}]"),
+                    format!(
+                        "inside the camera's field of view [{lo}, {hi}] (circle centre +- radius +- \
+                         the largest perturbation {margin}); move or shrink the reference or widen the \
+                         field of view"
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,266 @@
+//! Stage 3: the four controllers of Section 5 on the waypoint-tracking plant.
+//!
+//! Plant: the 2-D double integrator in tracking-error form (`H = -C^T`, the controller is fed
+//! `y - r`), `Q = I`, `R = I`, FIR horizon `T`, strictly proper by default.
+//!
+//! * **robust L1 / robust LQG**: `robust_synthesis` with the L1 / squared-H2 objective of
+//!   `Z(gamma)` under the robustness and `gamma` rows (Section 4.3), `gamma` searched;
+//! * **nominal L1**: minimise `||Z(eps_e)||_L1` without the robustness rows;
+//! * **nominal LQG**: the Riccati LQG for sensor noise `eps_e` (state-space controller).
+//!
+//! `eps_e = R0` by default: the nominal designs assume the map is as accurate everywhere as on
+//! its training data. Each controller gets the certificate of Theorem 4.1 for its response under
+//! the error model `(S, R0, r)` (for nominal LQG: its closed-loop response truncated at `T`).
+
+use serde::{Deserialize, Serialize};
+use sightline_lti::{Controller, StateSpaceController};
+use sightline_robust::synthesis::{nominal_l1, nominal_lqg, robust_synthesis, RobustObjective};
+use sightline_robust::Certificate;
+use sightline_sls::{FirResponse, SynthesisStatus};
+
+use crate::config::SyntheticConfig;
+use crate::error::SimError;
+use crate::error_model::{robust_problem, ErrorModelStage};
+use crate::fir::{ChannelStructure, FastFirController};
+
+/// The four designs, in report order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// Robust L1 (Section 4.3, L1 objective).
+    RobustL1,
+    /// Robust LQG (Section 4.3, squared-H2 objective).
+    RobustLqg,
+    /// Nominal L1 (no robustness rows).
+    NominalL1,
+    /// Nominal LQG (Riccati).
+    NominalLqg,
+}
+
+impl ControllerKind {
+    /// All four, in report order.
+    pub const ALL: [ControllerKind; 4] = [
+        ControllerKind::RobustL1,
+        ControllerKind::RobustLqg,
+        ControllerKind::NominalL1,
+        ControllerKind::NominalLqg,
+    ];
+    /// Human-readable label.
+    pub fn label(self) -> &'static str {
+        match self {
+            ControllerKind::RobustL1 => "robust L1",
+            ControllerKind::RobustLqg => "robust LQG",
+            ControllerKind::NominalL1 => "nominal L1",
+            ControllerKind::NominalLqg => "nominal LQG",
+        }
+    }
+    /// File-name friendly key.
+    pub fn key(self) -> &'static str {
+        match self {
+            ControllerKind::RobustL1 => "robust_l1",
+            ControllerKind::RobustLqg => "robust_lqg",
+            ControllerKind::NominalL1 => "nominal_l1",
+            ControllerKind::NominalLqg => "nominal_lqg",
+        }
+    }
+}
+
+/// A runnable controller (cloned per rollout).
+#[derive(Debug, Clone)]
+pub enum LoopController {
+    /// An SLS controller from an FIR response (fast step).
+    Fir(Box<FastFirController>),
+    /// A state-space controller (nominal LQG).
+    StateSpace(StateSpaceController),
+}
+
+impl LoopController {
+    /// `u_k` from `y_k`.
+    #[inline]
+    pub fn step(&mut self, y: &[f64], u: &mut [f64]) {
+        match self {
+            LoopController::Fir(c) => c.step(y, u),
+            LoopController::StateSpace(c) => c.step(y, u),
+        }
+    }
+    /// Zero internal state.
+    pub fn reset(&mut self) {
+        match self {
+            LoopController::Fir(c) => c.reset(),
+            LoopController::StateSpace(c) => c.reset(),
+        }
+    }
+}
+
+/// One designed controller with its certificate.
+#[derive(Debug, Clone)]
+pub struct Design {
+    /// Which design.
+    pub kind: ControllerKind,
+    /// Serialisable record.
+    pub record: DesignRecord,
+    /// The controller (`None` when the synthesis produced none, e.g. infeasible).
+    pub controller: Option<LoopController>,
+    /// Its FIR response (truncated for LQG).
+    pub response: Option<FirResponse>,
+}
+
+/// Serialisable record of a design.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DesignRecord {
+    /// Which design.
+    pub kind: ControllerKind,
+    /// Synthesis status (`optimal` for Riccati designs).
+    pub status: SynthesisStatus,
+    /// The objective value (L1 norm, squared H2 norm, or LQG cost).
+    pub objective: Option<f64>,
+    /// The chosen `gamma` (robust designs).
+    pub gamma_searched: Option<f64>,
+    /// `gamma_min` (robust designs).
+    pub gamma_min: Option<f64>,
+    /// Theorem 4.1 for the response.
+    pub certificate: Option<Certificate>,
+    /// `||Phi_xe||_L1`.
+    pub phi_xe_l1: Option<f64>,
+    /// `eps_e` assumed (nominal designs).
+    pub eps_e: Option<f64>,
+    /// Channel structure of the fast FIR step (FIR designs).
+    pub structure: Option<ChannelStructure>,
+    /// Diagnosis when no controller was produced.
+    pub diagnosis: Option<String>,
+    /// Synthesis wall time (seconds).
+    pub seconds: f64,
+}
+
+impl DesignRecord {
+    /// The certified `gamma` (Theorem 4.1), if the certificate holds.
+    pub fn certified_gamma(&self) -> Option<f64> {
+        self.certificate.as_ref().and_then(|c| c.gamma)
+    }
+}
+
+fn fir(resp: &FirResponse) -> Result<(LoopController, ChannelStructure), SimError> {
+    let c = FastFirController::new(resp)?;
+    let s = c.structure();
+    Ok((LoopController::Fir(Box::new(c)), s))
+}
+
+/// Designs one controller.
+pub fn design(
+    cfg: &SyntheticConfig,
+    em: &ErrorModelStage,
+    kind: ControllerKind,
+    eps_e: f64,
+) -> Result<Design, SimError> {
+    let objective = match kind {
+        ControllerKind::RobustLqg => RobustObjective::H2,
+        _ => RobustObjective::L1,
+    };
+    let problem = robust_problem(cfg, em.model, &em.task, objective)?;
+    match kind {
+        ControllerKind::RobustL1 | ControllerKind::RobustLqg => {
+            let s = robust_synthesis(&problem)?;
+            let (controller, structure) = match &s.response {
+                Some(r) => {
+                    let (c, st) = fir(r)?;
+                    (Some(c), Some(st))
+                }
+                None => (None, None),
+            };
+            Ok(Design {
+                kind,
+                record: DesignRecord {
+                    kind,
+                    status: s.status,
+                    objective: s.objective,
+                    gamma_searched: s.gamma,
+                    gamma_min: s.gamma_min,
+                    phi_xe_l1: s.norms.map(|n| n.phi_xe_l1),
+                    certificate: s.certificate,
+                    eps_e: None,
+                    structure,
+                    diagnosis: s.diagnosis,
+                    seconds: s.seconds,
+                },
+                controller,
+                response: s.response,
+            })
+        }
+        ControllerKind::NominalL1 => {
+            let d = nominal_l1(&problem, eps_e)?;
+            let (c, st) = fir(&d.response)?;
+            Ok(Design {
+                kind,
+                record: DesignRecord {
+                    kind,
+                    status: SynthesisStatus::Optimal,
+                    objective: Some(d.objective),
+                    gamma_searched: None,
+                    gamma_min: None,
+                    phi_xe_l1: Some(d.response.phi_xe_l1()),
+                    certificate: Some(d.certificate),
+                    eps_e: Some(eps_e),
+                    structure: Some(st),
+                    diagnosis: None,
+                    seconds: d.seconds,
+                },
+                controller: Some(c),
+                response: Some(d.response),
+            })
+        }
+        ControllerKind::NominalLqg => {
+            let d = nominal_lqg(&problem, eps_e)?;
+            let ctrl = match d.state_space.clone() {
+                Some(c) => LoopController::StateSpace(c),
+                None => fir(&d.response)?.0,
+            };
+            Ok(Design {
+                kind,
+                record: DesignRecord {
+                    kind,
+                    status: SynthesisStatus::Optimal,
+                    objective: Some(d.objective),
+                    gamma_searched: None,
+                    gamma_min: None,
+                    phi_xe_l1: Some(d.response.phi_xe_l1()),
+                    certificate: Some(d.certificate),
+                    eps_e: Some(eps_e),
+                    structure: None,
+                    diagnosis: (d.regularization > 0.0).then(|| {
+                        format!(
+                            "Kalman process noise regularised by {:.3e} I (H = -C^T does not excite the velocities); response truncated at T with tail {:.3e}",
+                            d.regularization, d.truncation_tail
+                        )
+                    }),
+                    seconds: d.seconds,
+                },
+                controller: Some(ctrl),
+                response: Some(d.response),
+            })
+        }
+    }
+}
+
+/// Designs all four (in [`ControllerKind::ALL`] order); `progress` is called after each.
+pub fn design_all(
+    cfg: &SyntheticConfig,
+    em: &ErrorModelStage,
+    progress: &dyn Fn(ControllerKind),
+) -> Result<Vec<Design>, SimError> {
+    let eps_e = cfg.synthesis.nominal_eps_e.unwrap_or(em.model.r0);
+    if !(eps_e.is_finite() && eps_e > 0.0) {
+        return Err(SimError::Stage {
+            stage: "synthesis",
+            message: format!(
+                "the nominal designs need eps_e > 0 but R0 = {eps_e} (the map fits its training \
+                 data exactly); set synthesis.nominal_eps_e"
+            ),
+        });
+    }
+    let mut out = Vec::with_capacity(4);
+    for kind in ControllerKind::ALL {
+        out.push(design(cfg, em, kind, eps_e)?);
+        progress(kind);
+    }
+    Ok(out)
+}

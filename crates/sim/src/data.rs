@@ -1,0 +1,169 @@
+//! Stage 1: training data and the perception map (Section 5 of the paper).
+//!
+//! The 2-D double integrator (`dt`, state `[p1, v1, p2, v2]`, per axis `A = [[1, dt], [0, 1]]`,
+//! `B = [0; 1]`) is driven by the LQR state feedback `u = K (x - x_ref)` (`K` from
+//! `sightline_lti::lqr` with `Q = q I`, `R = rho I`, already in the `u = K x` sign convention)
+//! tracking `r + v`, `r` the circle, `v_k` uniform with `||v_k||_inf <= b`. Training, validation
+//! and hold-out trajectories use separate seeds. Their positions are rendered by the camera and a
+//! ridge map `p(z) = W z + b` is fitted on the training images, `lambda` chosen by validation MSE.
+
+use serde::{Deserialize, Serialize};
+use sightline_lti::{double_integrator, lqr, InputScaling, Mat};
+use sightline_vision::{
+    fit_ridge, generate_splits, position_matrix, BlurryCircleCamera, LambdaScore, LinearMap,
+    PerceptionDataset, RidgeForm, RidgeSettings, SplitSpec, SplitsConfig, TrajectoryConfig,
+};
+
+use crate::config::SyntheticConfig;
+use crate::error::SimError;
+
+/// Result of stage 1.
+#[derive(Debug, Clone)]
+pub struct TrainedPerception {
+    /// The camera.
+    pub camera: BlurryCircleCamera,
+    /// The fitted map.
+    pub map: LinearMap,
+    /// Summary (serialisable).
+    pub summary: DataSummary,
+    /// Training positions `C x_d` (all training states, in order).
+    pub training_positions: Vec<[f64; 2]>,
+    /// Training images' errors `e_d = p(z_d) - C x_d` (from the rendered training images).
+    pub training_errors: Vec<[f64; 2]>,
+    /// Hold-out positions and their errors (from the rendered hold-out images).
+    pub holdout_positions: Vec<[f64; 2]>,
+    /// Errors at the hold-out positions.
+    pub holdout_errors: Vec<[f64; 2]>,
+    /// The training dataset (states, images, labels), for saving.
+    pub training_dataset: PerceptionDataset,
+}
+
+/// What stage 1 did, for the report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DataSummary {
+    /// LQR gain of the data-collecting controller (`u = K (x - x_ref)`), rows.
+    pub lqr_gain: Vec<Vec<f64>>,
+    /// Samples per split.
+    pub training_samples: usize,
+    /// Validation samples.
+    pub validation_samples: usize,
+    /// Hold-out samples.
+    pub holdout_samples: usize,
+    /// Chosen ridge weight.
+    pub lambda: f64,
+    /// Validation curve.
+    pub ridge_scores: Vec<LambdaScore>,
+    /// Training MSE of the map.
+    pub train_mse: f64,
+    /// `max ||p(z_d) - C x_d||_inf` over training images.
+    pub train_max_abs: f64,
+    /// `max ||p(z) - C x||_inf` over hold-out images.
+    pub holdout_max_abs: f64,
+    /// Wall time (seconds).
+    pub seconds: f64,
+}
+
+/// LQR gain of the data-collecting controller, `u = K x` (so `u = K (x - x_ref)` tracks).
+pub fn training_gain(cfg: &SyntheticConfig) -> Result<Mat, SimError> {
+    let sys = double_integrator(2, cfg.training.dt, InputScaling::Unit)?;
+    let q = Mat::identity(4, 4) * cfg.training.lqr_q;
+    let r = Mat::identity(2, 2) * cfg.training.lqr_r;
+    Ok(lqr(&sys, &q, &r)?.k)
+}
+
+fn errors_of(map: &LinearMap, ds: &PerceptionDataset) -> Result<(Vec<[f64; 2]>, Vec<[f64; 2]>), SimError> {
+    let mut pos = Vec::with_capacity(ds.len());
+    let mut err = Vec::with_capacity(ds.len());
+    let mut y = [0.0; 2];
+    for i in 0..ds.len() {
+        let (img, lab) = match (ds.image(i), ds.label(i)) {
+            (Some(a), Some(b)) => (a, b),
+            _ => break,
+        };
+        map.predict(img, &mut y)?;
+        pos.push([lab[0], lab[1]]);
+        err.push([y[0] - lab[0], y[1] - lab[1]]);
+    }
+    Ok((pos, err))
+}
+
+/// Runs stage 1.
+pub fn train_perception(cfg: &SyntheticConfig) -> Result<TrainedPerception, SimError> {
+    let t0 = std::time::Instant::now();
+    let camera = BlurryCircleCamera::new(cfg.camera.to_camera_config())?;
+    let gain = training_gain(cfg)?;
+    let seeds = cfg.seeds();
+    let tc = TrajectoryConfig {
+        dt: cfg.training.dt,
+        reference: cfg.reference.to_circle(),
+        perturbation_bound: cfg.training.perturbation,
+        steps: cfg.training.steps,
+        initial_state: None,
+    };
+    let splits = generate_splits(
+        &tc,
+        &gain,
+        &SplitsConfig {
+            training: SplitSpec {
+                count: cfg.training.trajectories,
+                seed: seeds.training,
+            },
+            validation: SplitSpec {
+                count: cfg.training.validation_trajectories,
+                seed: seeds.validation,
+            },
+            holdout: SplitSpec {
+                count: cfg.training.holdout_trajectories,
+                seed: seeds.holdout,
+            },
+        },
+    )?;
+    let c = position_matrix();
+    let states = |ts: &[sightline_vision::Trajectory]| -> Vec<[f64; 4]> {
+        ts.iter().flat_map(|t| t.states.iter().copied()).collect()
+    };
+    let render = |ts: &[sightline_vision::Trajectory], stream: u64| {
+        PerceptionDataset::render(&camera, &states(ts), &c, seeds.pixel_noise ^ stream)
+    };
+    let train = render(&splits.training, 0)?;
+    let val = render(&splits.validation, 1)?;
+    let hold = render(&splits.holdout, 2)?;
+    let fit = fit_ridge(
+        &train.regression_data(),
+        &val.regression_data(),
+        &RidgeSettings {
+            lambdas: cfg.training.lambdas.clone(),
+            form: RidgeForm::Auto,
+        },
+    )?;
+    let (training_positions, training_errors) = errors_of(&fit.map, &train)?;
+    let (holdout_positions, holdout_errors) = errors_of(&fit.map, &hold)?;
+    let holdout_max_abs = holdout_errors
+        .iter()
+        .map(|e| e[0].abs().max(e[1].abs()))
+        .fold(0.0, f64::max);
+    let summary = DataSummary {
+        lqr_gain: (0..gain.nrows())
+            .map(|i| gain.row(i).iter().copied().collect())
+            .collect(),
+        training_samples: train.len(),
+        validation_samples: val.len(),
+        holdout_samples: hold.len(),
+        lambda: fit.lambda,
+        ridge_scores: fit.scores.clone(),
+        train_mse: fit.train_mse,
+        train_max_abs: fit.train_max_abs,
+        holdout_max_abs,
+        seconds: t0.elapsed().as_secs_f64(),
+    };
+    Ok(TrainedPerception {
+        camera,
+        map: fit.map,
+        summary,
+        training_positions,
+        training_errors,
+        holdout_positions,
+        holdout_errors,
+        training_dataset: train,
+    })
+}

@@ -1,0 +1,436 @@
+//! Stage 2: the data-dependent error model in position space (Sections 3 and 4.3).
+//!
+//! The image depends on the position only, so `e(x) = p(q(x)) - C x` is a function of
+//! `pos = C x in R^2` and the whole error model lives in position space:
+//!
+//! * training points `x_d` = the training positions, `R0 = max_d ||e_d||_inf` (all of them);
+//! * the slope `S = max_d max_{x in grid(B_r(x_d))} ||e(x) - e(x_d)||_inf / ||x - x_d||_inf`
+//!   (Prop. 3.2) with an `m x m` cell-centre grid per inf-norm ball (an `eps = r/m` cover), over
+//!   at most `max_slope_points` training points (an evenly strided subset when there are more);
+//! * the radius `r`: given, or the automatic rule: among the candidates, the one whose robust
+//!   program has the smallest `gamma_min` (the smallest certifiable error bound, one exact
+//!   linear-fractional solve each, see [`sightline_robust::synthesis`]); if no candidate is
+//!   feasible, the largest candidate (the terms `R0/r`, `Delta_ref/r`, `r_ref/r` all shrink with
+//!   `r`), reported as infeasible;
+//! * the waypoint task of Prop. 4.3 for the rollout reference `r_k = circle(k) + o + n_k`
+//!   (`||o||_inf <= a`, `||n_k||_inf <= b`) and initial position `xi_0 = r_0 + d`
+//!   (`||d||_inf <= a0`, at rest; the tracking-error form sees it as a waypoint step `w_{-1}`):
+//!
+//!   ```text
+//!   Delta_ref = max( max_k ||c_{k+1} - c_k||_inf + 2 b,  a0 ),
+//!   r_ref     = max( max_k dist(c_k) + a + b,  dist(c_0) + a + a0 ),
+//!   ```
+//!
+//!   `c_k` the nominal circle and `dist` the inf-norm distance to the nearest training position
+//!   (a k-d tree query).
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use sightline_lti::{double_integrator, tracking_error_form, InputScaling, Mat};
+use sightline_robust::synthesis::{
+    ErrorModel, RobustObjective, RobustProblem, SearchSettings, WaypointTask,
+};
+use sightline_robust::{
+    bin_profile, estimate_slope, ErrorDataset, ErrorOracle, Norm, ProfileBin, ProfilePoint,
+    SafeSet, SamplingScheme, SlopeEstimate,
+};
+use sightline_sls::problem::Block;
+use sightline_sls::{minimize_ratio, SolverSettings, SynthesisStatus};
+use sightline_vision::{BlurryCircleCamera, CircleReference, LinearMap};
+
+use crate::config::SyntheticConfig;
+use crate::data::TrainedPerception;
+use crate::error::SimError;
+use crate::perception::Perceiver;
+
+/// `e(pos)` as an [`ErrorOracle`] for the slope estimate: the same perception step as the loop.
+/// With pixel noise, each evaluation draws its noise from a ChaCha8 stream seeded by the bits
+/// of the position (so the estimate is reproducible and thread-count independent).
+pub struct PositionErrorOracle<'a> {
+    /// Camera.
+    pub camera: &'a BlurryCircleCamera,
+    /// Map.
+    pub map: &'a LinearMap,
+    /// Seed of the pixel noise (noisy cameras only).
+    pub noise_seed: u64,
+}
+
+impl ErrorOracle for PositionErrorOracle<'_> {
+    fn state_dim(&self) -> usize {
+        2
+    }
+    fn error_dim(&self) -> usize {
+        2
+    }
+    fn error(&self, x: &[f64], e: &mut [f64]) {
+        let pos = [x[0], x[1]];
+        let out = Perceiver::new(self.camera, self.map).and_then(|mut p| {
+            if p.is_noisy() {
+                let seed = self.noise_seed
+                    ^ x[0].to_bits().rotate_left(17)
+                    ^ x[1].to_bits().rotate_left(41);
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                p.error(pos, Some(&mut rng))
+            } else {
+                p.error(pos, None)
+            }
+        });
+        match out {
+            Ok(v) => e.copy_from_slice(&v),
+            // A non-finite error makes estimate_slope report the offending sample.
+            Err(_) => e.iter_mut().for_each(|v| *v = f64::NAN),
+        }
+    }
+}
+
+/// The waypoint task of Prop. 4.3 with its ingredients.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TaskBounds {
+    /// `max_k ||c_{k+1} - c_k||_inf` of the nominal circle.
+    pub nominal_step: f64,
+    /// `max_k dist(c_k)`: distance of the nominal circle from the training positions.
+    pub nominal_distance: f64,
+    /// `dist(c_0)`.
+    pub start_distance: f64,
+    /// `Delta_ref` used.
+    pub delta_ref: f64,
+    /// `r_ref` used.
+    pub r_ref: f64,
+}
+
+/// One candidate of the radius rule.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RadiusCandidate {
+    /// `r`.
+    pub radius: f64,
+    /// `S_hat(r)`.
+    pub slope: f64,
+    /// `gamma_min(r)` (`None`: the robust program is infeasible at this radius).
+    pub gamma_min: Option<f64>,
+    /// Status of the `gamma_min` solve.
+    pub status: SynthesisStatus,
+}
+
+/// Result of stage 2.
+#[derive(Debug, Clone)]
+pub struct ErrorModelStage {
+    /// `R0`, `S`, `r`.
+    pub model: ErrorModel,
+    /// The safe set of Lemma 3.1 (training positions, `S`, `r`).
+    pub safe_set: SafeSet,
+    /// The slope estimate at the chosen radius.
+    pub slope: SlopeEstimate,
+    /// `(Delta_ref, r_ref)`.
+    pub task: TaskBounds,
+    /// The radius rule's candidates (one entry when the radius is given).
+    pub candidates: Vec<RadiusCandidate>,
+    /// Whether the radius was chosen automatically.
+    pub radius_auto: bool,
+    /// Training positions used for the slope (indices into the training set).
+    pub slope_points: Vec<usize>,
+    /// Error profile of the hold-out positions.
+    pub holdout_profile: Vec<ProfilePoint>,
+    /// Error profile of the far test points (uniform over the field of view).
+    pub test_profile: Vec<ProfilePoint>,
+    /// Binned maxima over both profiles.
+    pub bins: Vec<ProfileBin>,
+    /// Wall time (seconds).
+    pub seconds: f64,
+}
+
+/// Serialisable summary of stage 2.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ErrorModelSummary {
+    /// `(S, R0, r)`.
+    pub model: ErrorModel,
+    /// Slope quantiles over training points: median, q90, q99, max.
+    pub slope_median: f64,
+    /// 90% quantile.
+    pub slope_q90: f64,
+    /// Grid points per axis per ball.
+    pub grid_points_per_axis: usize,
+    /// Training points whose balls were sampled.
+    pub slope_points: usize,
+    /// `(Delta_ref, r_ref)`.
+    pub task: TaskBounds,
+    /// Radius rule.
+    pub radius_auto: bool,
+    /// Its candidates.
+    pub candidates: Vec<RadiusCandidate>,
+    /// Wall time (seconds).
+    pub seconds: f64,
+}
+
+impl ErrorModelStage {
+    /// The serialisable summary.
+    pub fn summary(&self, cfg: &SyntheticConfig) -> ErrorModelSummary {
+        ErrorModelSummary {
+            model: self.model,
+            slope_median: self.slope.median,
+            slope_q90: self.slope.q90,
+            grid_points_per_axis: cfg.error_model.grid_points_per_axis,
+            slope_points: self.slope_points.len(),
+            task: self.task,
+            radius_auto: self.radius_auto,
+            candidates: self.candidates.clone(),
+            seconds: self.seconds,
+        }
+    }
+}
+
+/// The state scaling `T = diag(1, s, 1, s)`: velocities measured in units of `1/s`.
+pub fn state_scaling(velocity_scale: f64) -> Mat {
+    Mat::from_diagonal(&nalgebra::DVector::from_vec(vec![
+        1.0,
+        velocity_scale,
+        1.0,
+        velocity_scale,
+    ]))
+}
+
+/// The waypoint plant in tracking-error form, in scaled coordinates `x' = T x`
+/// (`T = diag(1, s, 1, s)`, see [`crate::config::SynthesisSettings::velocity_scale`]):
+/// `A' = T A T^-1`, `B' = T B`, `C' = C T^-1 = C`, `H' = T H = -C^T`. With `s = 1` this is the
+/// paper's plant. The map `y -> u` of any controller is the same in both coordinates.
+pub fn waypoint_plant(dt: f64, velocity_scale: f64) -> Result<sightline_lti::StateSpace, SimError> {
+    let sys = double_integrator(2, dt, InputScaling::Unit)?;
+    let t = state_scaling(velocity_scale);
+    let tinv = state_scaling(1.0 / velocity_scale);
+    let scaled = sightline_lti::StateSpace::new(
+        &t * sys.a() * &tinv,
+        &t * sys.b(),
+        sys.c() * &tinv,
+        None,
+    )?;
+    Ok(tracking_error_form(&scaled)?)
+}
+
+/// The robust problem of Section 4.3 for the error model and task: `R = I`,
+/// `tracking_states = [0, 2]` (the positions), and `Q = I` in the original coordinates, i.e.
+/// `Q'^1/2 = T^-1` in the scaled ones (so the objective is the paper's for every `s`).
+pub fn robust_problem(
+    cfg: &SyntheticConfig,
+    model: ErrorModel,
+    task: &TaskBounds,
+    objective: RobustObjective,
+) -> Result<RobustProblem, SimError> {
+    let s = cfg.synthesis.velocity_scale;
+    Ok(RobustProblem {
+        system: waypoint_plant(cfg.training.dt, s)?,
+        q_sqrt: state_scaling(1.0 / s),
+        r_sqrt: Mat::identity(2, 2),
+        horizon: cfg.synthesis.horizon,
+        feedthrough: cfg.synthesis.feedthrough,
+        objective,
+        model,
+        task: WaypointTask {
+            delta_ref: task.delta_ref,
+            r_ref: task.r_ref,
+            tracking_states: Some(vec![0, 2]),
+        },
+        search: SearchSettings::default(),
+        solver: solver_settings(cfg),
+    })
+}
+
+/// Conic solver settings of every solve.
+pub fn solver_settings(cfg: &SyntheticConfig) -> SolverSettings {
+    SolverSettings {
+        max_iter: cfg.synthesis.max_iter,
+        ..SolverSettings::default()
+    }
+}
+
+/// `gamma_min` of the robust program: `min (c Delta_ref ||T|| + c r_ref + R0) / (1 - S ||Phi_xe||)`
+/// subject to the robustness row (`c = max(1, S)`), exactly as in `robust_synthesis`.
+pub fn gamma_min(problem: &RobustProblem) -> Result<(SynthesisStatus, Option<f64>), SimError> {
+    let sys = &problem.system;
+    let (n, m, p) = (sys.n(), sys.m(), sys.p());
+    let xe = Block::phi_xe(n, m, p);
+    let trk = Block::phi_xw_h(&problem.selection(), sys.h(), m, p);
+    let c = problem.closeness_coefficient();
+    let numerator = [(c * problem.task.delta_ref, trk)];
+    let denominator = [(problem.model.slope, xe)];
+    let rob = problem.robustness_constraint();
+    let sol = minimize_ratio(
+        sys,
+        problem.horizon,
+        problem.feedthrough,
+        (&numerator, c * problem.task.r_ref + problem.model.r0),
+        (1.0, &denominator),
+        std::slice::from_ref(&rob),
+        &problem.solver,
+    )?;
+    let v = (sol.status.has_solution() && sol.value.is_finite()).then_some(sol.value);
+    Ok((sol.status, v))
+}
+
+fn inf_dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).abs().max((a[1] - b[1]).abs())
+}
+
+/// `(Delta_ref, r_ref)` of the rollout reference (module docs).
+pub fn task_bounds(
+    cfg: &SyntheticConfig,
+    training: &ErrorDataset,
+) -> Result<TaskBounds, SimError> {
+    let circle: CircleReference = cfg.reference.to_circle();
+    let ro = &cfg.rollouts;
+    // The circle is periodic: one period (or the rollout length if shorter) covers every step.
+    let kmax = ro.steps.min(circle.period);
+    let mut nominal_step = 0.0f64;
+    let mut nominal_distance = 0.0f64;
+    for k in 0..=kmax {
+        let c = circle.at(k);
+        nominal_step = nominal_step.max(inf_dist(circle.at(k + 1), c));
+        nominal_distance = nominal_distance.max(training.nearest(&c)?.distance);
+    }
+    let start_distance = training.nearest(&circle.at(0))?.distance;
+    let delta_ref =
+        (nominal_step + 2.0 * ro.reference_noise).max(ro.initial_position_perturbation);
+    let r_ref = (nominal_distance + ro.reference_offset + ro.reference_noise)
+        .max(start_distance + ro.reference_offset + ro.initial_position_perturbation);
+    Ok(TaskBounds {
+        nominal_step,
+        nominal_distance,
+        start_distance,
+        delta_ref,
+        r_ref,
+    })
+}
+
+/// Runs stage 2. `progress` is called once per radius candidate.
+pub fn build_error_model(
+    cfg: &SyntheticConfig,
+    data: &TrainedPerception,
+    progress: &(dyn Fn() + Sync),
+) -> Result<ErrorModelStage, SimError> {
+    let t0 = std::time::Instant::now();
+    let em = &cfg.error_model;
+    let states: Vec<Vec<f64>> = data.training_positions.iter().map(|p| p.to_vec()).collect();
+    let errs: Vec<Vec<f64>> = data.training_errors.iter().map(|e| e.to_vec()).collect();
+    let dataset = ErrorDataset::new(&states, &errs, Norm::Inf)?;
+    let r0 = dataset.r0();
+    let task = task_bounds(cfg, &dataset)?;
+    let n = states.len();
+    let stride = n.div_ceil(em.max_slope_points).max(1);
+    let slope_points: Vec<usize> = (0..n).step_by(stride).collect();
+    let centers: Vec<Vec<f64>> = slope_points.iter().map(|&i| states[i].clone()).collect();
+    let oracle = PositionErrorOracle {
+        camera: &data.camera,
+        map: &data.map,
+        noise_seed: cfg.seeds().pixel_noise,
+    };
+    let slope_at = |r: f64| -> Result<SlopeEstimate, SimError> {
+        Ok(estimate_slope(
+            &oracle,
+            &centers,
+            r,
+            Norm::Inf,
+            SamplingScheme::Grid {
+                eps: r / em.grid_points_per_axis as f64,
+            },
+        )?)
+    };
+    let (radius_auto, radii) = match em.radius {
+        Some(r) => (false, vec![r]),
+        None => (true, em.radius_candidates.clone()),
+    };
+    let mut candidates = Vec::new();
+    let mut estimates = Vec::new();
+    for &r in &radii {
+        let s = slope_at(r)?;
+        let model = ErrorModel {
+            slope: s.max,
+            r0,
+            radius: r,
+        };
+        let (status, gm) = if radius_auto {
+            gamma_min(&robust_problem(cfg, model, &task, RobustObjective::L1)?)?
+        } else {
+            (SynthesisStatus::Optimal, None)
+        };
+        candidates.push(RadiusCandidate {
+            radius: r,
+            slope: s.max,
+            gamma_min: gm,
+            status,
+        });
+        estimates.push(s);
+        progress();
+    }
+    let chosen = if radius_auto {
+        let best = candidates
+            .iter()
+            .enumerate()
+            .filter_map(|(i, c)| c.gamma_min.map(|g| (i, g)))
+            .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        match best {
+            Some((i, _)) => i,
+            None => candidates
+                .iter()
+                .enumerate()
+                .max_by(|a, b| a.1.radius.total_cmp(&b.1.radius))
+                .map(|(i, _)| i)
+                .unwrap_or(0),
+        }
+    } else {
+        0
+    };
+    let slope = estimates.swap_remove(chosen);
+    let model = ErrorModel {
+        slope: slope.max,
+        r0,
+        radius: radii[chosen],
+    };
+    let safe_set = SafeSet::new(dataset, model.slope, model.radius)?;
+
+    // Error profile: hold-out positions (near the training data) and uniform far test points.
+    let hold_states: Vec<Vec<f64>> = data.holdout_positions.iter().map(|p| p.to_vec()).collect();
+    let hold_errs: Vec<Vec<f64>> = data.holdout_errors.iter().map(|e| e.to_vec()).collect();
+    let holdout = ErrorDataset::new(&hold_states, &hold_errs, Norm::Inf)?;
+    let holdout_profile = safe_set.error_profile(&holdout)?;
+    let test_profile = if em.test_points > 0 {
+        let pts = uniform_fov_points(cfg, em.test_points);
+        let mut errs = vec![vec![0.0; 2]; pts.len()];
+        use rayon::prelude::*;
+        errs.par_iter_mut().zip(pts.par_iter()).for_each(|(e, x)| {
+            oracle.error(x, e);
+        });
+        let test = ErrorDataset::new(&pts, &errs, Norm::Inf)?;
+        safe_set.error_profile(&test)?
+    } else {
+        Vec::new()
+    };
+    let all: Vec<ProfilePoint> = holdout_profile
+        .iter()
+        .chain(test_profile.iter())
+        .copied()
+        .collect();
+    let bins = bin_profile(&all, em.profile_bin_width)?;
+    Ok(ErrorModelStage {
+        model,
+        safe_set,
+        slope,
+        task,
+        candidates,
+        radius_auto,
+        slope_points,
+        holdout_profile,
+        test_profile,
+        bins,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// `count` positions uniform over the camera's field of view (seeded by `seeds().test_points`).
+fn uniform_fov_points(cfg: &SyntheticConfig, count: usize) -> Vec<Vec<f64>> {
+    use rand::RngExt;
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seeds().test_points);
+    let [x0, x1] = cfg.camera.fov_x;
+    let [y0, y1] = cfg.camera.fov_y;
+    (0..count)
+        .map(|_| vec![rng.random_range(x0..=x1), rng.random_range(y0..=y1)])
+        .collect()
+}
