@@ -232,6 +232,9 @@ pub struct SynthesisSettings {
     /// exactly the paper's `Q = I`, and the controller's map `y -> u` does not depend on the
     /// coordinates.
     pub velocity_scale: f64,
+    /// Relative pessimism `eta` of the model the robust designs are synthesised for [1e-5]
+    /// (see [`crate::controllers`]); certificates always use the honest model.
+    pub design_margin: f64,
 }
 
 impl Default for SynthesisSettings {
@@ -242,6 +245,7 @@ impl Default for SynthesisSettings {
             nominal_eps_e: None,
             max_iter: 200,
             velocity_scale: 0.1,
+            design_margin: 1e-5,
         }
     }
 }
@@ -509,6 +513,13 @@ impl SyntheticConfig {
                 "synthesis.velocity_scale",
                 s.velocity_scale,
                 "a number in [1e-3, 1e3] (1 is the paper's coordinates)",
+            ));
+        }
+        if !(s.design_margin.is_finite() && (0.0..0.1).contains(&s.design_margin)) {
+            return Err(invalid(
+                "synthesis.design_margin",
+                s.design_margin,
+                "a number in [0, 0.1)",
             ));
         }
         if s.max_iter == 0 {

@@ -14,7 +14,9 @@
 
 use serde::{Deserialize, Serialize};
 use sightline_lti::{Controller, StateSpaceController};
-use sightline_robust::synthesis::{nominal_l1, nominal_lqg, robust_synthesis, RobustObjective};
+use sightline_robust::synthesis::{
+    nominal_l1, nominal_lqg, robust_synthesis, ErrorModel, RobustObjective,
+};
 use sightline_robust::Certificate;
 use sightline_sls::{FirResponse, SynthesisStatus};
 
@@ -159,7 +161,20 @@ pub fn design(
     let problem = robust_problem(cfg, em.model, &em.task, objective)?;
     match kind {
         ControllerKind::RobustL1 | ControllerKind::RobustLqg => {
-            let s = robust_synthesis(&problem)?;
+            // Design with a slightly pessimistic model so that the solution, which sits on the
+            // robustness row up to the solver's tolerance, still satisfies it strictly for the
+            // honest model; the certificate below uses the honest model.
+            let eta = cfg.synthesis.design_margin;
+            let tight = ErrorModel {
+                slope: em.model.slope * (1.0 + eta),
+                r0: em.model.r0 * (1.0 + eta),
+                radius: em.model.radius * (1.0 - eta),
+            };
+            let design_problem = robust_problem(cfg, tight, &em.task, objective)?;
+            let mut s = robust_synthesis(&design_problem)?;
+            if let Some(r) = &s.response {
+                s.certificate = Some(problem.certificate(r)?);
+            }
             let (controller, structure) = match &s.response {
                 Some(r) => {
                     let (c, st) = fir(r)?;

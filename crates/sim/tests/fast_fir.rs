@@ -75,8 +75,9 @@ fn fast_step_equals_fir_controller_dense_and_decoupled() {
         let fast = FastFirController::new(&r).unwrap();
         let s = fast.structure();
         assert_eq!(s.axes_decoupled, dec, "seed {seed}");
-        // Decoupled: per axis uw 2 + ue 1 + xw 4 + xe 2 channels, doubled; dense: all 48.
-        assert_eq!(s.channels, if dec { 18 } else { 48 }, "seed {seed}");
+        // Decoupled: per axis uw 2 + ue 1 + xw 4 + xe 2 channels, doubled; dense: all
+        // m n + m p + n n + n p = 8 + 4 + 16 + 8 = 36.
+        assert_eq!(s.channels, if dec { 18 } else { 36 }, "seed {seed}");
         // Run past several window shifts of the sliding histories (2 T + a few).
         compare(&r, 3 * horizon + 11, seed + 100);
     }
