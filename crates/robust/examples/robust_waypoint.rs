@@ -41,6 +41,15 @@ fn main() {
                 solver.verbose = std::env::var("VERBOSE").is_ok();
                 let s = sightline_sls::synthesize(&p.at_gamma(g).unwrap(), &solver).unwrap();
                 println!("single gamma={g}: {} obj={} iters={} attempts={} redundant={} secs={:.4} vars={}", s.status, s.objective, s.diagnostics.iterations, s.diagnostics.attempts, s.diagnostics.redundant_rows, s.diagnostics.total_seconds, s.diagnostics.variables);
+                for c in &s.constraints {
+                    println!(
+                        "   constraint {}: lhs {:.12} bound {:.12} slack {:.3e}",
+                        c.name,
+                        c.lhs,
+                        c.bound,
+                        c.bound - c.lhs
+                    );
+                }
                 continue;
             }
             let r = robust_synthesis(&p).unwrap();

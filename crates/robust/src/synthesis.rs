@@ -376,19 +376,50 @@ pub struct RobustSynthesis {
     pub search: Vec<SearchPoint>,
     /// What is wrong and what to change, when infeasible or not solved.
     pub diagnosis: Option<String>,
+    /// Largest violation `max(lhs - bound, 0)` of the two rows by the returned response
+    /// (recomputed from it; the objective is accurate to about this times the rows' duals).
+    pub constraint_violation: Option<f64>,
     /// Wall time of the whole synthesis (seconds).
     pub seconds: f64,
-    /// Number of conic solves (including `gamma_min` and diagnoses).
+    /// Number of conic solves (including `gamma_min`, the final polish and diagnoses).
     pub solves: usize,
 }
 
 struct Eval {
     point: SearchPoint,
     response: Option<FirResponse>,
+    /// Largest constraint violation `max(lhs - bound, 0)` of the solve.
+    violation: f64,
 }
 
+/// Solver tolerance of the search solves: the objective is very sensitive to the `gamma` row
+/// near the optimum (a violation of `1e-9` of that row, within the default tolerance, lowers the
+/// L1 objective of the paper's problem by about `5e-6`, relative), so the search solves to at
+/// least `1e-10` and the chosen point is re-solved to `1e-11`.
+pub const SEARCH_TOLERANCE: f64 = 1e-10;
+
+/// Tolerance of the final solve at the chosen `gamma` (see [`SEARCH_TOLERANCE`]).
+pub const POLISH_TOLERANCE: f64 = 1e-11;
+
 fn evaluate(problem: &RobustProblem, gamma: f64) -> Result<Eval, RobustError> {
-    let s = synthesize(&problem.at_gamma(gamma)?, &problem.solver)?;
+    evaluate_with(
+        problem,
+        gamma,
+        problem.solver.tolerance.min(SEARCH_TOLERANCE),
+    )
+}
+
+fn evaluate_with(problem: &RobustProblem, gamma: f64, tolerance: f64) -> Result<Eval, RobustError> {
+    let settings = SolverSettings {
+        tolerance,
+        ..problem.solver.clone()
+    };
+    let s = synthesize(&problem.at_gamma(gamma)?, &settings)?;
+    let violation = s
+        .constraints
+        .iter()
+        .map(|c| (c.lhs - c.bound).max(0.0))
+        .fold(0.0, f64::max);
     let objective = s.status.has_solution().then_some(s.objective);
     Ok(Eval {
         point: SearchPoint {
@@ -400,6 +431,7 @@ fn evaluate(problem: &RobustProblem, gamma: f64) -> Result<Eval, RobustError> {
             seconds: s.diagnostics.total_seconds,
         },
         response: s.response,
+        violation,
     })
 }
 
@@ -427,6 +459,7 @@ pub fn robust_synthesis(problem: &RobustProblem) -> Result<RobustSynthesis, Robu
         certificate: None,
         search: Vec::new(),
         diagnosis: None,
+        constraint_violation: None,
         seconds: 0.0,
         solves: 0,
     };
@@ -598,7 +631,18 @@ pub fn robust_synthesis(problem: &RobustProblem) -> Result<RobustSynthesis, Robu
         out.seconds = t0.elapsed().as_secs_f64();
         return Ok(out);
     }
-    let (_, chosen) = evals.swap_remove(ibest);
+    let (_, mut chosen) = evals.swap_remove(ibest);
+    // Polish: re-solve the chosen gamma more tightly; keep it if it solved.
+    let polished = evaluate_with(
+        problem,
+        chosen.point.gamma,
+        problem.solver.tolerance.min(POLISH_TOLERANCE),
+    )?;
+    out.solves += 1;
+    if polished.point.status == SynthesisStatus::Optimal {
+        chosen = polished;
+    }
+    out.constraint_violation = Some(chosen.violation);
     let resp = chosen.response.expect("a finite score has a response");
     out.status = chosen.point.status;
     out.gamma = Some(chosen.point.gamma);

@@ -26,6 +26,11 @@
 //! solve; since solver errors in the other families reach it through powers of `A`, a solve
 //! whose check fails is repeated with the family imposed (`Program::redundant`).
 //!
+//! Entries shared by several norm rows (up to a positive factor: `(Phi_xe)_i` appears in
+//! `||Phi_xe||` and, scaled by `gamma`, in the weighted response of the robust program) get a
+//! single running sum of their absolute values, which each row adds at the end: the robust
+//! program's KKT band shrinks by about a quarter, its factorisation cost by half.
+//!
 //! L1 norms are chained tap by tap instead of one long row over all taps:
 //! `s_{t,i} >= s_{t-1,i} + sum_j a_{t,i,j}`, `a_{t,i,j} >= ±(L Phi(t) R)_ij`, `s_{T,i} <= tau`;
 //! every row of the constraint matrix has a handful of entries.
@@ -78,6 +83,9 @@ impl Layout {
 /// Blocks with at most this many columns bound each row's absolute sum by `2^cols` sign
 /// inequalities instead of one auxiliary variable per entry.
 const DIRECT_MAX_COLS: usize = 2;
+
+/// A shared entry of a norm row: `(atom index, positive scale)`, `None` when not shared.
+type AtomRef = Option<(usize, f64)>;
 
 /// Sparse linear expression `sum coef * x[var]`.
 pub(crate) type Expr = Vec<(usize, f64)>;
@@ -219,16 +227,87 @@ pub(crate) fn build(
     let t_max = horizon;
     let patterns: Vec<_> = prog.norms.iter().map(entry_pattern).collect();
 
+    // ---- shared entries ----
+    // An entry expression that appears (up to a positive factor) in two or more norm rows, such
+    // as `(Phi_xe)_i` in both `||Phi_xe||` and the weighted response, gets one running sum of
+    // its absolute values ("atom"), and each row adds `scale * atom` at the end instead of
+    // chaining the entry again. Fewer rows and variables per tap shrink the KKT band.
+    let mut atoms: Vec<Vec<(usize, usize, f64)>> = Vec::new();
+    // entry_atom[k][i][j] = Some((atom, scale)) for entries of shared atoms
+    let mut entry_atom: Vec<Vec<Vec<AtomRef>>> = Vec::with_capacity(patterns.len());
+    let mut refs: Vec<std::collections::BTreeSet<(usize, usize)>> = Vec::new();
+    for (k, pat) in patterns.iter().enumerate() {
+        let mut rows_k = Vec::with_capacity(pat.len());
+        for (i, row) in pat.iter().enumerate() {
+            let mut cells = Vec::with_capacity(row.len());
+            for cell in row {
+                let Some(&(_, _, c0)) = cell.first() else {
+                    cells.push(None);
+                    continue;
+                };
+                let normalized: Vec<(usize, usize, f64)> =
+                    cell.iter().map(|&(a, b, c)| (a, b, c / c0)).collect();
+                let same = |x: &Vec<(usize, usize, f64)>| {
+                    x.len() == normalized.len()
+                        && x.iter().zip(&normalized).all(|(p, q)| {
+                            p.0 == q.0
+                                && p.1 == q.1
+                                && (p.2 - q.2).abs() <= 1e-12 * p.2.abs().max(1.0)
+                        })
+                };
+                let id = match atoms.iter().position(same) {
+                    Some(id) => id,
+                    None => {
+                        atoms.push(normalized);
+                        refs.push(Default::default());
+                        atoms.len() - 1
+                    }
+                };
+                refs[id].insert((k, i));
+                cells.push(Some((id, c0.abs())));
+            }
+            rows_k.push(cells);
+        }
+        entry_atom.push(rows_k);
+    }
+    let shared: Vec<bool> = refs.iter().map(|r| r.len() >= 2).collect();
+    for rows_k in entry_atom.iter_mut() {
+        for cells in rows_k.iter_mut() {
+            for cell in cells.iter_mut() {
+                if cell.is_some_and(|(id, _)| !shared[id]) {
+                    *cell = None;
+                }
+            }
+        }
+    }
+    // Columns of each row handled by the row's own chain, and whether that chain bounds the
+    // absolute sum directly by sign inequalities.
+    let own_cols: Vec<Vec<Vec<usize>>> = patterns
+        .iter()
+        .enumerate()
+        .map(|(k, pat)| {
+            pat.iter()
+                .enumerate()
+                .map(|(i, row)| {
+                    (0..row.len())
+                        .filter(|&j| !row[j].is_empty() && entry_atom[k][i][j].is_none())
+                        .collect()
+                })
+                .collect()
+        })
+        .collect();
+
     // ---- variable allocation, tap by tap ----
     let mut nvar = 0usize;
     let mut tap_start = vec![None; t_max + 1];
-    // abs_var[k][t][i][j], psum_var[k][t][i]
+    // abs_var[k][t][i][j], psum_var[k][t][i], atom_var[atom][t]
     let mut abs_var: Vec<Vec<Vec<Vec<Option<usize>>>>> = Vec::with_capacity(prog.norms.len());
     let mut psum_var: Vec<Vec<Vec<Option<usize>>>> = Vec::with_capacity(prog.norms.len());
     for blk in &prog.norms {
         abs_var.push(vec![vec![vec![None; blk.cols()]; blk.rows()]; t_max + 1]);
         psum_var.push(vec![vec![None; blk.rows()]; t_max + 1]);
     }
+    let mut atom_var: Vec<Vec<Option<usize>>> = vec![vec![None; t_max + 1]; atoms.len()];
     let mut layout = Layout {
         n,
         m,
@@ -252,12 +331,18 @@ pub(crate) fn build(
             nvar += count;
         }
         layout.tap_start[t] = tap_start[t];
+        for (id, pat) in atoms.iter().enumerate() {
+            if shared[id] && !entry_expr(&layout, pat, t).is_empty() {
+                atom_var[id][t] = Some(nvar);
+                nvar += 1;
+            }
+        }
         for (k, pat) in patterns.iter().enumerate() {
-            let direct = prog.norms[k].cols() <= DIRECT_MAX_COLS;
             for (i, row) in pat.iter().enumerate() {
+                let direct = own_cols[k][i].len() <= DIRECT_MAX_COLS;
                 let mut any = false;
-                for (j, cell) in row.iter().enumerate() {
-                    if entry_expr(&layout, cell, t).is_empty() {
+                for &j in &own_cols[k][i] {
+                    if entry_expr(&layout, &row[j], t).is_empty() {
                         continue;
                     }
                     any = true;
@@ -388,9 +473,28 @@ pub(crate) fn build(
 
     // ---- inequality rows (L1 epigraph chains, epigraph rows) ----
     let mut ineq = Rows::default();
+    // Atom chains: s_t >= s_{t-1} + |E(t)|.
+    let mut atom_final: Vec<Option<usize>> = vec![None; atoms.len()];
+    for (id, pat) in atoms.iter().enumerate() {
+        let mut prev: Option<usize> = None;
+        for (t, var) in atom_var[id].iter().enumerate() {
+            let Some(s) = *var else { continue };
+            let e = entry_expr(&layout, pat, t);
+            for sg in [1.0, -1.0] {
+                let mut row: Expr = vec![(s, -1.0)];
+                if let Some(pv) = prev {
+                    row.push((pv, 1.0));
+                }
+                row.extend(e.iter().map(|&(v, c)| (v, sg * c)));
+                ineq.push(&row, 0.0);
+            }
+            prev = Some(s);
+        }
+        atom_final[id] = prev;
+    }
     for (k, pat) in patterns.iter().enumerate() {
-        let direct = prog.norms[k].cols() <= DIRECT_MAX_COLS;
         for i in 0..prog.norms[k].rows() {
+            let direct = own_cols[k][i].len() <= DIRECT_MAX_COLS;
             let mut prev: Option<usize> = None;
             for t in 0..=t_max {
                 let Some(s) = psum_var[k][t][i] else { continue };
@@ -398,25 +502,25 @@ pub(crate) fn build(
                 if let Some(pv) = prev {
                     chain.push((pv, 1.0));
                 }
-                let exprs: Vec<Expr> = pat[i]
+                let exprs: Vec<(usize, Expr)> = own_cols[k][i]
                     .iter()
-                    .map(|cell| entry_expr(&layout, cell, t))
-                    .filter(|e| !e.is_empty())
+                    .map(|&j| (j, entry_expr(&layout, &pat[i][j], t)))
+                    .filter(|(_, e)| !e.is_empty())
                     .collect();
                 if direct {
                     // prev + sum_j sign_j E_j - s <= 0 for every sign pattern: exactly
                     // |E_1| + ... + |E_c| <= s - prev without auxiliary variables.
                     for signs in 0..(1usize << exprs.len()) {
                         let mut row = chain.clone();
-                        for (j, e) in exprs.iter().enumerate() {
-                            let sg = if signs >> j & 1 == 1 { -1.0 } else { 1.0 };
+                        for (jj, (_, e)) in exprs.iter().enumerate() {
+                            let sg = if signs >> jj & 1 == 1 { -1.0 } else { 1.0 };
                             row.extend(e.iter().map(|&(v, c)| (v, sg * c)));
                         }
                         ineq.push(&row, 0.0);
                     }
                 } else {
-                    let vars = abs_var[k][t][i].iter().filter_map(|a| *a);
-                    for (a, expr) in vars.zip(&exprs) {
+                    for (j, expr) in &exprs {
+                        let a = abs_var[k][t][i][*j].expect("allocated with the entry");
                         let mut plus: Expr = expr.clone();
                         plus.push((a, -1.0));
                         ineq.push(&plus, 0.0);
@@ -429,8 +533,21 @@ pub(crate) fn build(
                 }
                 prev = Some(s);
             }
+            // row total = own chain + sum of scaled shared atoms <= tau_k
+            let mut total: Expr = Vec::new();
             if let Some(pv) = prev {
-                ineq.push(&[(pv, 1.0), (tau[k], -1.0)], 0.0);
+                total.push((pv, 1.0));
+            }
+            for cell in &entry_atom[k][i] {
+                if let Some((id, scale)) = *cell {
+                    if let Some(f) = atom_final[id] {
+                        total.push((f, scale));
+                    }
+                }
+            }
+            if !total.is_empty() {
+                total.push((tau[k], -1.0));
+                ineq.push(&total, 0.0);
             }
         }
         // tau_k >= 0 (it is implied when the block has a nonzero row; this keeps an all-zero

@@ -35,6 +35,8 @@ pub struct RobustReport {
     pub certificate: Option<Certificate>,
     /// Every evaluated `(gamma, objective, status)`.
     pub search: Vec<SearchPoint>,
+    /// Largest violation of the two rows by the returned response (recomputed).
+    pub constraint_violation: Option<f64>,
     /// Wall time of the whole synthesis, search included (seconds).
     pub solve_seconds: f64,
     /// Number of conic solves.
@@ -93,6 +95,7 @@ pub fn run(cfg: &Config) -> Result<(RobustSynthesis, RobustReport), CliError> {
         norms: r.norms,
         certificate: r.certificate.clone(),
         search: r.search.clone(),
+        constraint_violation: r.constraint_violation,
         solve_seconds: r.seconds,
         solves: r.solves,
         diagnosis: r.diagnosis.clone(),
