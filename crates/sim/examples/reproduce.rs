@@ -8,7 +8,11 @@ use sightline_sim::{reproduce_synthetic, RunOptions, SyntheticConfig};
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let force = args.iter().any(|a| a == "--force");
-    let pos: Vec<&String> = args.iter().skip(1).filter(|a| !a.starts_with("--")).collect();
+    let pos: Vec<&String> = args
+        .iter()
+        .skip(1)
+        .filter(|a| !a.starts_with("--"))
+        .collect();
     let Some(out) = pos.first() else {
         eprintln!("usage: reproduce OUT_DIR [CONFIG.toml] [--force]");
         std::process::exit(2);
@@ -39,7 +43,13 @@ fn main() {
                 em.model.r0, em.model.slope, em.model.radius, em.radius_auto, em.task.delta_ref, em.task.r_ref, s.data.lambda
             );
             for c in &em.candidates {
-                println!("  candidate r = {}: S = {:.4}, gamma_min = {:?} ({})", c.radius, c.slope, c.gamma_min, c.status.as_str());
+                println!(
+                    "  candidate r = {}: S = {:.4}, gamma_min = {:?} ({})",
+                    c.radius,
+                    c.slope,
+                    c.gamma_min,
+                    c.status.as_str()
+                );
             }
             for c in &s.controllers {
                 println!(

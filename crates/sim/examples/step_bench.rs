@@ -8,8 +8,10 @@ use sightline_sim::{bench_closed_loop, BenchSettings};
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let parse = |i: usize| args.get(i).and_then(|s| s.parse::<usize>().ok());
-    let mut s = BenchSettings::default();
-    s.threads = parse(1);
+    let mut s = BenchSettings {
+        threads: parse(1),
+        ..BenchSettings::default()
+    };
     if let Some(r) = parse(2) {
         s.rollouts = r;
     }

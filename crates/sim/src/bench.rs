@@ -109,7 +109,11 @@ pub fn bench_closed_loop(settings: &BenchSettings) -> Result<StepsPerSecond, Sim
         return Err(invalid("bench.threads", 0, "an integer >= 1, or omit it"));
     }
     if settings.horizon < 2 {
-        return Err(invalid("bench.horizon", settings.horizon, "an integer >= 2"));
+        return Err(invalid(
+            "bench.horizon",
+            settings.horizon,
+            "an integer >= 2",
+        ));
     }
     let mut cfg = SyntheticConfig::default();
     cfg.synthesis.horizon = settings.horizon;

@@ -52,7 +52,9 @@ pub struct CameraSettings {
     pub fov_x: [f64; 2],
     /// World interval `[y_min, y_max]` shown by the image [`[-2, 2]`].
     pub fov_y: [f64; 2],
-    /// Blob standard deviation in world units [0.2].
+    /// Blob standard deviation in world units [0.6]: wide enough that the linear map's error
+    /// grows slowly enough away from the training data for the robust program to be feasible
+    /// (with 0.2 it is infeasible at every radius; see `crates/sim/RESULTS.md`).
     pub sigma: f64,
     /// Peak brightness [1].
     pub intensity: f64,
@@ -69,7 +71,7 @@ impl Default for CameraSettings {
             height: c.height,
             fov_x: c.fov.x,
             fov_y: c.fov.y,
-            sigma: c.sigma,
+            sigma: 0.6,
             intensity: c.intensity,
             pixel_noise_std: c.pixel_noise_std,
         }
@@ -101,7 +103,10 @@ pub struct ReferenceSettings {
     pub center: [f64; 2],
     /// Radius [1].
     pub radius: f64,
-    /// Steps per revolution [100] (10 s at `dt = 0.1`).
+    /// Steps per revolution [200] (20 s at `dt = 0.1`). With 100 the LQR data-collecting
+    /// controller lags the reference by about 0.15 (radius 0.85 instead of 1), so the reference
+    /// is far from the training data (`r_ref ~ 0.17-0.28`) and the robust program is
+    /// infeasible.
     pub period: usize,
 }
 
@@ -111,7 +116,7 @@ impl Default for ReferenceSettings {
         Self {
             center: c.center,
             radius: c.radius,
-            period: c.period,
+            period: 200,
         }
     }
 }
@@ -140,7 +145,8 @@ pub struct TrainingSettings {
     pub validation_trajectories: usize,
     /// Hold-out trajectories (test errors for the error profile) [4].
     pub holdout_trajectories: usize,
-    /// Steps per trajectory [100] (one revolution of the default reference).
+    /// Steps per trajectory [250]: one revolution of the default reference plus a quarter, so
+    /// the arc where each trajectory starts (and lags behind at first) is covered again.
     pub steps: usize,
     /// Bound `b` of the uniform perturbation `||v_k||_inf <= b` [0.1].
     pub perturbation: f64,
@@ -160,7 +166,7 @@ impl Default for TrainingSettings {
             trajectories: 4,
             validation_trajectories: 2,
             holdout_trajectories: 4,
-            steps: 100,
+            steps: 250,
             perturbation: 0.1,
             lqr_q: 1.0,
             lqr_r: 1.0,
@@ -179,7 +185,7 @@ pub struct ErrorModelSettings {
     /// exact linear-fractional solve per candidate); ties and the all-infeasible case go to the
     /// smallest robustness-row left-hand side (reported).
     pub radius: Option<f64>,
-    /// Candidates of the automatic radius rule [`[0.1, 0.2, 0.3, 0.5]`] (world units).
+    /// Candidates of the automatic radius rule [`[0.1, 0.2, 0.3, 0.5, 0.75]`] (world units).
     pub radius_candidates: Vec<f64>,
     /// Grid points per axis of each ball for the slope estimate [16]: a `m x m` cell-centre grid
     /// is an `eps`-cover with `eps = r/m` (Prop. 3.2).
@@ -198,7 +204,7 @@ impl Default for ErrorModelSettings {
     fn default() -> Self {
         Self {
             radius: None,
-            radius_candidates: vec![0.1, 0.2, 0.3, 0.5],
+            radius_candidates: vec![0.1, 0.2, 0.3, 0.5, 0.75],
             grid_points_per_axis: 16,
             max_slope_points: 200,
             test_points: 2000,
@@ -256,7 +262,7 @@ impl Default for SynthesisSettings {
 pub struct RolloutSettings {
     /// Rollouts per controller [200].
     pub count: usize,
-    /// Steps per rollout [200] (two revolutions of the default reference).
+    /// Steps per rollout [400] (two revolutions of the default reference).
     pub steps: usize,
     /// Initial position drawn uniformly in `r_0 +- a` per axis, at rest [0.02]. Covered by the
     /// certificate as a waypoint step `w_{-1}` (so `Delta_ref >= a`).
@@ -276,7 +282,7 @@ impl Default for RolloutSettings {
     fn default() -> Self {
         Self {
             count: 200,
-            steps: 200,
+            steps: 400,
             initial_position_perturbation: 0.02,
             reference_offset: 0.02,
             reference_noise: 0.0,
@@ -436,7 +442,11 @@ impl SyntheticConfig {
         let t = &self.training;
         positive("training.dt", t.dt)?;
         at_least("training.trajectories", t.trajectories, 1)?;
-        at_least("training.validation_trajectories", t.validation_trajectories, 1)?;
+        at_least(
+            "training.validation_trajectories",
+            t.validation_trajectories,
+            1,
+        )?;
         at_least("training.holdout_trajectories", t.holdout_trajectories, 1)?;
         at_least("training.steps", t.steps, 1)?;
         nonneg("training.perturbation", t.perturbation)?;
@@ -478,7 +488,11 @@ impl SyntheticConfig {
                 positive("error_model.radius_candidates entry", rad)?;
             }
         }
-        at_least("error_model.grid_points_per_axis", e.grid_points_per_axis, 1)?;
+        at_least(
+            "error_model.grid_points_per_axis",
+            e.grid_points_per_axis,
+            1,
+        )?;
         if e.grid_points_per_axis > 1000 {
             return Err(invalid(
                 "error_model.grid_points_per_axis",
@@ -499,11 +513,7 @@ impl SyntheticConfig {
         let s = &self.synthesis;
         at_least("synthesis.horizon", s.horizon, 2)?;
         if s.horizon > 2000 {
-            return Err(invalid(
-                "synthesis.horizon",
-                s.horizon,
-                "at most 2000 taps",
-            ));
+            return Err(invalid("synthesis.horizon", s.horizon, "at most 2000 taps"));
         }
         if let Some(eps) = s.nominal_eps_e {
             positive("synthesis.nominal_eps_e", eps)?;

@@ -71,7 +71,13 @@ pub fn training_gain(cfg: &SyntheticConfig) -> Result<Mat, SimError> {
     Ok(lqr(&sys, &q, &r)?.k)
 }
 
-fn errors_of(map: &LinearMap, ds: &PerceptionDataset) -> Result<(Vec<[f64; 2]>, Vec<[f64; 2]>), SimError> {
+/// Positions `C x_i` and errors `p(z_i) - C x_i` of a dataset.
+type PositionsAndErrors = (Vec<[f64; 2]>, Vec<[f64; 2]>);
+
+fn errors_of(
+    map: &LinearMap,
+    ds: &PerceptionDataset,
+) -> Result<PositionsAndErrors, SimError> {
     let mut pos = Vec::with_capacity(ds.len());
     let mut err = Vec::with_capacity(ds.len());
     let mut y = [0.0; 2];

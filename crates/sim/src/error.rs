@@ -74,7 +74,11 @@ pub enum SimError {
     },
 }
 
-pub(crate) fn invalid(field: &'static str, value: impl ToString, fix: impl Into<String>) -> SimError {
+pub(crate) fn invalid(
+    field: &'static str,
+    value: impl ToString,
+    fix: impl Into<String>,
+) -> SimError {
     SimError::InvalidConfig {
         field,
         value: value.to_string(),

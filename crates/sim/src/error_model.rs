@@ -197,12 +197,8 @@ pub fn waypoint_plant(dt: f64, velocity_scale: f64) -> Result<sightline_lti::Sta
     let sys = double_integrator(2, dt, InputScaling::Unit)?;
     let t = state_scaling(velocity_scale);
     let tinv = state_scaling(1.0 / velocity_scale);
-    let scaled = sightline_lti::StateSpace::new(
-        &t * sys.a() * &tinv,
-        &t * sys.b(),
-        sys.c() * &tinv,
-        None,
-    )?;
+    let scaled =
+        sightline_lti::StateSpace::new(&t * sys.a() * &tinv, &t * sys.b(), sys.c() * &tinv, None)?;
     Ok(tracking_error_form(&scaled)?)
 }
 
@@ -271,10 +267,7 @@ fn inf_dist(a: [f64; 2], b: [f64; 2]) -> f64 {
 }
 
 /// `(Delta_ref, r_ref)` of the rollout reference (module docs).
-pub fn task_bounds(
-    cfg: &SyntheticConfig,
-    training: &ErrorDataset,
-) -> Result<TaskBounds, SimError> {
+pub fn task_bounds(cfg: &SyntheticConfig, training: &ErrorDataset) -> Result<TaskBounds, SimError> {
     let circle: CircleReference = cfg.reference.to_circle();
     let ro = &cfg.rollouts;
     // The circle is periodic: one period (or the rollout length if shorter) covers every step.
@@ -287,8 +280,7 @@ pub fn task_bounds(
         nominal_distance = nominal_distance.max(training.nearest(&c)?.distance);
     }
     let start_distance = training.nearest(&circle.at(0))?.distance;
-    let delta_ref =
-        (nominal_step + 2.0 * ro.reference_noise).max(ro.initial_position_perturbation);
+    let delta_ref = (nominal_step + 2.0 * ro.reference_noise).max(ro.initial_position_perturbation);
     let r_ref = (nominal_distance + ro.reference_offset + ro.reference_noise)
         .max(start_distance + ro.reference_offset + ro.initial_position_perturbation);
     Ok(TaskBounds {

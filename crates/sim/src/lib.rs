@@ -141,7 +141,10 @@ pub fn run_experiment(cfg: &SyntheticConfig, progress: bool) -> Result<Experimen
     bar.finish();
     let t_em = t0.elapsed().as_secs_f64();
 
-    let bar = pg.bar(4, "synthesis (robust L1, robust LQG, nominal L1, nominal LQG)");
+    let bar = pg.bar(
+        4,
+        "synthesis (robust L1, robust LQG, nominal L1, nominal LQG)",
+    );
     let designs = design_all(cfg, &em, &|_| bar.inc(1))?;
     bar.finish();
     let t_syn = t0.elapsed().as_secs_f64();
@@ -154,7 +157,7 @@ pub fn run_experiment(cfg: &SyntheticConfig, progress: bool) -> Result<Experimen
         settings: &cfg.rollouts,
         dt: cfg.training.dt,
         seed: seeds.rollouts,
-        noise_seed: seeds.rollouts ^ 0x5EED_0F_9A1E_u64,
+        noise_seed: seeds.rollouts ^ 0x5EED_0F9A_1E00_u64,
     };
     let robust_gamma = designs
         .iter()

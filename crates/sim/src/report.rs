@@ -19,11 +19,16 @@ const ERR_LABEL: &str = "perception error ||p(z) - Cx||_inf (world units)";
 /// Figure 3 (top): perception error against distance to the nearest training point, with the
 /// binned maximum and the Lemma 3.1 bound `R0 + S d` on `[0, r]`. Writes
 /// `error_profile.{png,svg}`, `error_profile_points.csv` and `error_profile_bins.csv`.
-pub fn write_error_profile(out: &OutputDir, em: &ErrorModelStage) -> Result<Vec<PathBuf>, SimError> {
+pub fn write_error_profile(
+    out: &OutputDir,
+    em: &ErrorModelStage,
+) -> Result<Vec<PathBuf>, SimError> {
     let mut files = Vec::new();
     let split = |pts: &[sightline_robust::ProfilePoint]| {
         (
-            pts.iter().map(|p| p.distance_to_nearest).collect::<Vec<_>>(),
+            pts.iter()
+                .map(|p| p.distance_to_nearest)
+                .collect::<Vec<_>>(),
             pts.iter().map(|p| p.error_norm).collect::<Vec<_>>(),
         )
     };
@@ -51,7 +56,10 @@ pub fn write_error_profile(out: &OutputDir, em: &ErrorModelStage) -> Result<Vec<
     }
     lines.push(
         LineSeries::new(
-            format!("R0 + S d (R0 = {:.3}, S = {:.3}, d <= r = {:.3})", m.r0, m.slope, m.radius),
+            format!(
+                "R0 + S d (R0 = {:.3}, S = {:.3}, d <= r = {:.3})",
+                m.r0, m.slope, m.radius
+            ),
             vec![0.0, m.radius],
             vec![m.r0, m.r0 + m.slope * m.radius],
         )
@@ -77,14 +85,23 @@ pub fn write_error_profile(out: &OutputDir, em: &ErrorModelStage) -> Result<Vec<
     let p = out.join("error_profile_points.csv");
     write_csv(
         &p,
-        &["source_holdout0_uniform1", "distance", "error_inf", "lemma31_bound_or_nan"],
+        &[
+            "source_holdout0_uniform1",
+            "distance",
+            "error_inf",
+            "lemma31_bound_or_nan",
+        ],
         &[&src, &dist, &err, &bound],
     )?;
     files.push(p);
     let lo: Vec<f64> = em.bins.iter().map(|b| b.lo).collect();
     let hi: Vec<f64> = em.bins.iter().map(|b| b.hi).collect();
     let cnt: Vec<f64> = em.bins.iter().map(|b| b.count as f64).collect();
-    let mx: Vec<f64> = em.bins.iter().map(|b| b.max_error.unwrap_or(f64::NAN)).collect();
+    let mx: Vec<f64> = em
+        .bins
+        .iter()
+        .map(|b| b.max_error.unwrap_or(f64::NAN))
+        .collect();
     let md: Vec<f64> = em
         .bins
         .iter()
@@ -93,7 +110,13 @@ pub fn write_error_profile(out: &OutputDir, em: &ErrorModelStage) -> Result<Vec<
     let p = out.join("error_profile_bins.csv");
     write_csv(
         &p,
-        &["lo", "hi", "count", "max_error_or_nan", "median_error_or_nan"],
+        &[
+            "lo",
+            "hi",
+            "count",
+            "max_error_or_nan",
+            "median_error_or_nan",
+        ],
         &[&lo, &hi, &cnt, &mx, &md],
     )?;
     files.push(p);
@@ -120,9 +143,13 @@ pub fn write_tracking(
         bands.push(BandSeries::from_samples(kind.label(), x, &samples)?);
     }
     if !bands.is_empty() {
-        let positive = bands
-            .iter()
-            .all(|b| b.lower.iter().chain(&b.median).chain(&b.upper).all(|&v| v > 0.0));
+        let positive = bands.iter().all(|b| {
+            b.lower
+                .iter()
+                .chain(&b.median)
+                .chain(&b.upper)
+                .all(|&v| v > 0.0)
+        });
         let f = band_plot(
             out.join("tracking_error"),
             "Tracking from pixels: median and quartiles over rollouts",

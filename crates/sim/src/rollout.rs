@@ -161,13 +161,13 @@ pub fn run_rollout(
     let (mut y, mut u) = ([0.0f64; 2], [0.0f64; 2]);
     for k in 0..steps {
         let pos = [x[0], x[2]];
-        if !(pos[0].is_finite() && pos[1].is_finite())
-            || pos[0].abs().max(pos[1].abs()) > DIVERGED
+        if !(pos[0].is_finite() && pos[1].is_finite()) || pos[0].abs().max(pos[1].abs()) > DIVERGED
         {
             tr.stopped_at = Some(k);
             break;
         }
-        let outside = pos[0] < fov.x[0] || pos[0] > fov.x[1] || pos[1] < fov.y[0] || pos[1] > fov.y[1];
+        let outside =
+            pos[0] < fov.x[0] || pos[0] > fov.x[1] || pos[1] < fov.y[0] || pos[1] > fov.y[1];
         if outside && tr.left_view_at.is_none() {
             tr.left_view_at = Some(k);
             if s.stop_on_left_view {

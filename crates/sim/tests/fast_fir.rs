@@ -17,15 +17,16 @@ fn random_response(seed: u64, horizon: usize, feedthrough: bool, decoupled: bool
     let mut r = FirResponse::zeros(n, m, p, horizon, feedthrough);
     let scale = 0.3 / horizon as f64;
     let state_axis = |i: usize| i / 2;
-    let mut fill = |mat: &mut Mat, row_axis: &dyn Fn(usize) -> usize, col_axis: &dyn Fn(usize) -> usize| {
-        for i in 0..mat.nrows() {
-            for j in 0..mat.ncols() {
-                if !decoupled || row_axis(i) == col_axis(j) {
-                    mat[(i, j)] = rng.random_range(-scale..scale);
+    let mut fill =
+        |mat: &mut Mat, row_axis: &dyn Fn(usize) -> usize, col_axis: &dyn Fn(usize) -> usize| {
+            for i in 0..mat.nrows() {
+                for j in 0..mat.ncols() {
+                    if !decoupled || row_axis(i) == col_axis(j) {
+                        mat[(i, j)] = rng.random_range(-scale..scale);
+                    }
                 }
             }
-        }
-    };
+        };
     let id = |i: usize| i;
     for t in 1..=horizon {
         fill(&mut r.phi_xw[t], &state_axis, &state_axis);

@@ -79,7 +79,11 @@ fn certificate_holds_on_the_rollouts_of_certified_controllers() {
         .iter()
         .find(|c| c.kind == ControllerKind::RobustL1)
         .unwrap();
-    assert!(robust.certified, "robust L1 not certified: {:?}", s.designs[0]);
+    assert!(
+        robust.certified,
+        "robust L1 not certified: {:?}",
+        s.designs[0]
+    );
     for (row, (kind, traces)) in s.controllers.iter().zip(&exp.runs) {
         assert_eq!(row.kind, *kind);
         let Some(gamma) = row.certified_gamma else {
@@ -99,12 +103,19 @@ fn certificate_holds_on_the_rollouts_of_certified_controllers() {
                     t.perception[k]
                 );
                 assert!(t.distance[k] <= radius_bound * (1.0 + 1e-9));
-                assert!(t.in_safe_set[k], "{kind:?} rollout {} step {k} left X_gamma", t.index);
+                assert!(
+                    t.in_safe_set[k],
+                    "{kind:?} rollout {} step {k} left X_gamma",
+                    t.index
+                );
             }
         }
         let check = row.certificate_check.unwrap();
         assert_eq!(check.violations(), 0);
-        assert_eq!(check.rollouts_checked + check.assumption_violations, traces.len());
+        assert_eq!(
+            check.rollouts_checked + check.assumption_violations,
+            traces.len()
+        );
         assert!(check.rollouts_checked > 0);
     }
     assert_eq!(s.certificate_violations, 0);
@@ -173,7 +184,10 @@ fn toml_defaults_unknown_keys_and_bad_values() {
     ));
     assert!(matches!(
         SyntheticConfig::from_toml_str("[rollouts]\ncount = 0\n"),
-        Err(SimError::InvalidConfig { field: "rollouts.count", .. })
+        Err(SimError::InvalidConfig {
+            field: "rollouts.count",
+            ..
+        })
     ));
     // Round trip: the serialised default parses back to itself.
     let text = toml::to_string(&SyntheticConfig::default()).unwrap();
@@ -216,8 +230,7 @@ fn reproduce_writes_the_report_and_refuses_to_overwrite() {
     }
     assert!(s.files.iter().any(|f| f == "tracking_error.png"));
     let manifest: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(manifest["config"]["rollouts"]["count"], 4);
     assert_eq!(manifest["files"].as_array().unwrap().len(), s.files.len());
     // A second run without force is refused before any work; with force it succeeds.
