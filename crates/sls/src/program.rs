@@ -52,31 +52,93 @@ pub(crate) struct Layout {
     pub feedthrough: bool,
     /// Start of the response variables of tap `t` (`None` when the tap has none).
     pub tap_start: Vec<Option<usize>>,
+    /// Offset of full-response entry `(a, b)` within a tap `t >= 1` (`None`: structurally zero).
+    offset: Vec<Vec<Option<usize>>>,
+    /// The same for tap 0, where only `D = Phi_ue(0)` may exist.
+    offset0: Vec<Vec<Option<usize>>>,
+    per_tap: usize,
+    per_tap0: usize,
 }
 
 impl Layout {
-    /// Number of response variables of a tap `t >= 1`.
-    pub fn per_tap(&self) -> usize {
-        let (n, m, p) = (self.n, self.m, self.p);
-        n * n + n * p + m * n + m * p
+    /// Layout where entry `(a, b)` of the full response exists iff `allowed(a, b)` (every entry
+    /// when `allowed` is `None`). Within a tap the order is `Phi_xw, Phi_xe, Phi_uw, Phi_ue`,
+    /// each row-major.
+    pub fn new(
+        n: usize,
+        m: usize,
+        p: usize,
+        horizon: usize,
+        feedthrough: bool,
+        allowed: Option<&[Vec<bool>]>,
+    ) -> Self {
+        let ok = |a: usize, b: usize| allowed.is_none_or(|mask| mask[a][b]);
+        let mut offset = vec![vec![None; n + p]; n + m];
+        let mut offset0 = vec![vec![None; n + p]; n + m];
+        let mut k = 0;
+        let blocks = [
+            (0..n, 0..n),
+            (0..n, n..n + p),
+            (n..n + m, 0..n),
+            (n..n + m, n..n + p),
+        ];
+        for (rows, cols) in blocks.iter().cloned() {
+            for a in rows {
+                for b in cols.clone() {
+                    if ok(a, b) {
+                        offset[a][b] = Some(k);
+                        k += 1;
+                    }
+                }
+            }
+        }
+        let mut k0 = 0;
+        if feedthrough {
+            for a in n..n + m {
+                for b in n..n + p {
+                    if ok(a, b) {
+                        offset0[a][b] = Some(k0);
+                        k0 += 1;
+                    }
+                }
+            }
+        }
+        Self {
+            n,
+            m,
+            p,
+            horizon,
+            feedthrough,
+            tap_start: vec![None; horizon + 1],
+            offset,
+            offset0,
+            per_tap: k,
+            per_tap0: k0,
+        }
+    }
+
+    /// Number of response variables of tap `t`.
+    pub fn tap_size(&self, t: usize) -> usize {
+        if t == 0 {
+            self.per_tap0
+        } else {
+            self.per_tap
+        }
     }
 
     /// Variable of full-response entry `(a, b)` at tap `t` (`a < n+m`, `b < n+p`), or `None` if
     /// the entry is structurally zero.
     pub fn var(&self, t: usize, a: usize, b: usize) -> Option<usize> {
-        let (n, m, p) = (self.n, self.m, self.p);
-        let base = self.tap_start[t]?;
-        if t == 0 {
-            // Only D = Phi_ue(0) exists at delay 0.
-            return (a >= n && b >= n).then(|| base + (a - n) * p + (b - n));
+        if a >= self.n + self.m || b >= self.n + self.p {
+            return None;
         }
-        Some(match (a < n, b < n) {
-            (true, true) => base + a * n + b,
-            (true, false) => base + n * n + a * p + (b - n),
-            (false, true) => base + n * n + n * p + (a - n) * n + b,
-            (false, false) => base + n * n + n * p + m * n + (a - n) * p + (b - n),
-        })
-        .filter(|_| a < n + m && b < n + p)
+        let base = self.tap_start[t]?;
+        let off = if t == 0 {
+            self.offset0[a][b]
+        } else {
+            self.offset[a][b]
+        }?;
+        Some(base + off)
     }
 }
 
@@ -156,6 +218,10 @@ pub(crate) struct Program {
     /// Charnes–Cooper form: all affine constants (the `I` in `Phi_xw(1) = I`) are multiplied by
     /// a variable `sigma >= 0`.
     pub homogeneous: bool,
+    /// Which full-response entries `(a, b)` exist (`None`: all). Entries coupling different
+    /// independent subsystems are structurally zero at an optimum (see the `structure` module)
+    /// and are left out.
+    pub mask: Option<Vec<Vec<bool>>>,
 }
 
 /// Conic data ready for Clarabel plus the variable map.
@@ -308,24 +374,9 @@ pub(crate) fn build(
         psum_var.push(vec![vec![None; blk.rows()]; t_max + 1]);
     }
     let mut atom_var: Vec<Vec<Option<usize>>> = vec![vec![None; t_max + 1]; atoms.len()];
-    let mut layout = Layout {
-        n,
-        m,
-        p,
-        horizon,
-        feedthrough,
-        tap_start: vec![None; t_max + 1],
-    };
+    let mut layout = Layout::new(n, m, p, horizon, feedthrough, prog.mask.as_deref());
     for t in 0..=t_max {
-        let count = if t == 0 {
-            if feedthrough {
-                m * p
-            } else {
-                0
-            }
-        } else {
-            layout.per_tap()
-        };
+        let count = layout.tap_size(t);
         if count > 0 {
             tap_start[t] = Some(nvar);
             nvar += count;
@@ -384,18 +435,21 @@ pub(crate) fn build(
     // Base taps.
     for i in 0..n {
         for j in 0..n {
-            let x = v(1, i, j).expect("tap 1 exists");
-            push_eq(&mut eq, vec![(x, 1.0)], if i == j { 1.0 } else { 0.0 });
+            // Cross-component entries do not exist (they are zero, and so is the right side).
+            if let Some(x) = v(1, i, j) {
+                push_eq(&mut eq, vec![(x, 1.0)], if i == j { 1.0 } else { 0.0 });
+            }
         }
     }
     for i in 0..n {
         for j in 0..p {
-            let mut e = vec![(v(1, i, n + j).expect("tap 1 exists"), 1.0)];
+            let Some(x) = v(1, i, n + j) else { continue };
+            let mut e = vec![(x, 1.0)];
             if feedthrough {
                 for l in 0..m {
                     let bil = b_mat[(i, l)];
                     if bil != 0.0 {
-                        e.push((v(0, n + l, n + j).expect("D exists"), -bil));
+                        e.extend(v(0, n + l, n + j).map(|x| (x, -bil)));
                     }
                 }
             }
@@ -404,12 +458,13 @@ pub(crate) fn build(
     }
     for i in 0..m {
         for j in 0..n {
-            let mut e = vec![(v(1, n + i, j).expect("tap 1 exists"), 1.0)];
+            let Some(x) = v(1, n + i, j) else { continue };
+            let mut e = vec![(x, 1.0)];
             if feedthrough {
                 for l in 0..p {
                     let clj = c_mat[(l, j)];
                     if clj != 0.0 {
-                        e.push((v(0, n + i, n + l).expect("D exists"), -clj));
+                        e.extend(v(0, n + i, n + l).map(|x| (x, -clj)));
                     }
                 }
             }
@@ -429,13 +484,13 @@ pub(crate) fn build(
                 for l in 0..n {
                     let c = a_mat[(i, l)];
                     if c != 0.0 {
-                        e.push((v(t, l, col).expect("tap exists"), -c));
+                        e.extend(v(t, l, col).map(|x| (x, -c)));
                     }
                 }
                 for l in 0..m {
                     let c = b_mat[(i, l)];
                     if c != 0.0 {
-                        e.push((v(t, n + l, col).expect("tap exists"), -c));
+                        e.extend(v(t, n + l, col).map(|x| (x, -c)));
                     }
                 }
                 if !e.is_empty() {
@@ -455,13 +510,13 @@ pub(crate) fn build(
                 for l in 0..n {
                     let c = a_mat[(l, j)];
                     if c != 0.0 {
-                        e.push((v(t, a_row, l).expect("tap exists"), -c));
+                        e.extend(v(t, a_row, l).map(|x| (x, -c)));
                     }
                 }
                 for l in 0..p {
                     let c = c_mat[(l, j)];
                     if c != 0.0 {
-                        e.push((v(t, a_row, n + l).expect("tap exists"), -c));
+                        e.extend(v(t, a_row, n + l).map(|x| (x, -c)));
                     }
                 }
                 if !e.is_empty() {

@@ -10,7 +10,9 @@
 //! component suffices. The L1 norm of the whole is the L1 norm of a component (a max over rows);
 //! the squared H2 norm is `K` times a component's.
 //!
-//! For the paper's 2D double integrator this halves the problem (two identical axes).
+//! For the paper's 2D double integrator this halves the problem (two identical axes). When the
+//! components differ, the program is still solved as one, but without the cross-component
+//! entries of `Phi` (structural zeros), which keeps the KKT band narrow.
 
 use crate::problem::Block;
 use crate::response::FirResponse;
@@ -236,4 +238,34 @@ pub(crate) fn identical_reduction(sys: &StateSpace, blocks: &[&Block]) -> Option
         system,
         blocks,
     })
+}
+
+/// Entries `(a, b)` of the full response that can be nonzero at an optimum: those whose row
+/// (state or input) and column (state or output) lie in the same independent component.
+/// `None` when the coupling graph is connected (every entry may be needed).
+pub(crate) fn component_mask(sys: &StateSpace, blocks: &[&Block]) -> Option<Vec<Vec<bool>>> {
+    let groups = components(sys, blocks);
+    if groups.len() < 2 {
+        return None;
+    }
+    let (n, m, p) = (sys.n(), sys.m(), sys.p());
+    let mut row_group = vec![0usize; n + m];
+    let mut col_group = vec![0usize; n + p];
+    for (gi, g) in groups.iter().enumerate() {
+        for &s in &g.states {
+            row_group[s] = gi;
+            col_group[s] = gi;
+        }
+        for &u in &g.inputs {
+            row_group[n + u] = gi;
+        }
+        for &y in &g.outputs {
+            col_group[n + y] = gi;
+        }
+    }
+    Some(
+        (0..n + m)
+            .map(|a| (0..n + p).map(|b| row_group[a] == col_group[b]).collect())
+            .collect(),
+    )
 }

@@ -332,6 +332,15 @@ fn solve_structured(
             }
             return Ok(raw);
         }
+        let mut all: Vec<&Block> = prog.norms.iter().collect();
+        if let ProgramObjective::H2Squared(b) = &prog.objective {
+            all.push(b);
+        }
+        if let Some(mask) = structure::component_mask(sys, &all) {
+            let mut sparse = prog.clone();
+            sparse.mask = Some(mask);
+            return solve_program(sys, horizon, feedthrough, &sparse, settings);
+        }
     }
     solve_program(sys, horizon, feedthrough, prog, settings)
 }
@@ -463,6 +472,7 @@ fn to_program(problem: &SynthesisProblem) -> Program {
         objective,
         homogeneous: false,
         redundant: false,
+        mask: None,
     }
 }
 
@@ -666,6 +676,7 @@ pub fn minimize_ratio(
         objective,
         homogeneous: true,
         redundant: false,
+        mask: None,
     };
     let raw = solve_structured(system, horizon, feedthrough, &prog, settings)?;
     let mut status = raw.status;

@@ -148,13 +148,30 @@ fn structure_reduction_gives_the_full_problem_optimum() {
     a[(2, 3)] = 0.2;
     let other =
         StateSpace::new(a, sys.b().clone(), sys.c().clone(), Some(sys.h().clone())).unwrap();
-    let r = synthesize(
-        &nominal(&other, 30, false, true),
-        &SolverSettings::default(),
-    )
-    .unwrap();
-    assert_eq!(r.diagnostics.identical_subsystems, 1);
-    assert!(r.status.is_optimal());
+    // Its axes are still independent: the cross-axis entries of Phi are left out of the program,
+    // which must not change the optimum of the full formulation.
+    for l1 in [true, false] {
+        let prob = nominal(&other, 30, false, l1);
+        let sparse = synthesize(&prob, &SolverSettings::default()).unwrap();
+        let full = synthesize(
+            &prob,
+            &SolverSettings {
+                exploit_structure: false,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(sparse.diagnostics.identical_subsystems, 1);
+        assert!(sparse.status.is_optimal() && full.status.is_optimal());
+        assert!(sparse.diagnostics.variables < full.diagnostics.variables);
+        let rel = (sparse.objective - full.objective).abs() / full.objective;
+        assert!(
+            rel < 1e-7,
+            "l1={l1}: {} vs {}",
+            sparse.objective,
+            full.objective
+        );
+    }
 }
 
 #[test]
