@@ -94,10 +94,10 @@ impl Layout {
         }
         let mut k0 = 0;
         if feedthrough {
-            for a in n..n + m {
-                for b in n..n + p {
+            for (a, row) in offset0.iter_mut().enumerate().skip(n) {
+                for (b, slot) in row.iter_mut().enumerate().skip(n) {
                     if ok(a, b) {
-                        offset0[a][b] = Some(k0);
+                        *slot = Some(k0);
                         k0 += 1;
                     }
                 }
