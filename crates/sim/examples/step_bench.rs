@@ -25,8 +25,8 @@ fn main() {
                 r.steps, r.seconds, r.threads, r.steps_per_second, r.image.0, r.image.1, r.horizon
             );
             println!(
-                "one thread: perception {:.0}/s, fast FIR step {:.0}/s, FirController step {:.0}/s",
-                r.perception_per_second, r.fast_fir_per_second, r.fir_controller_per_second
+                "one thread: perception {:.0}/s (predict_separable: {:.0}/s), fast FIR step {:.0}/s, FirController step {:.0}/s",
+                r.perception_per_second, r.predict_separable_per_second, r.fast_fir_per_second, r.fir_controller_per_second
             );
         }
         Err(e) => {

@@ -61,8 +61,11 @@ pub struct StepsPerSecond {
     pub steps_per_second: f64,
     /// Threads used.
     pub threads: usize,
-    /// One thread: perception steps (render + map) per second.
+    /// One thread: perception steps per second (separable factors + the fused
+    /// [`crate::perception::SeparableMap`], the loop's step).
     pub perception_per_second: f64,
+    /// One thread: perception steps per second with `LinearMap::predict_separable` instead.
+    pub predict_separable_per_second: f64,
     /// One thread: fast FIR controller steps per second.
     pub fast_fir_per_second: f64,
     /// One thread: `FirController` steps per second.
@@ -152,7 +155,8 @@ pub fn bench_closed_loop(settings: &BenchSettings) -> Result<StepsPerSecond, Sim
         (0..settings.rollouts)
             .into_par_iter()
             .map(|_| {
-                let mut p = Perceiver::new(&data.camera, &data.map)?;
+                let mut p =
+                    Perceiver::new(&data.camera, &data.map)?.with_separable(&data.separable);
                 let mut c = ctrl.clone();
                 bare_rollout(&mut p, &mut c, &circle, dt, settings.steps)
             })
@@ -166,16 +170,22 @@ pub fn bench_closed_loop(settings: &BenchSettings) -> Result<StepsPerSecond, Sim
 
     // Single-thread breakdown.
     let n1 = settings.steps.max(20_000);
-    let mut p = Perceiver::new(&data.camera, &data.map)?;
     let mut y = [0.0; 2];
-    let t = Instant::now();
     let mut acc = 0.0;
-    for k in 0..n1 {
-        let r = circle.at(k);
-        p.perceive(r, None, &mut y)?;
-        acc += y[0];
-    }
-    let perception_per_second = n1 as f64 / t.elapsed().as_secs_f64();
+    let mut time_perception = |p: &mut Perceiver<'_>| -> Result<f64, SimError> {
+        let t = Instant::now();
+        for k in 0..n1 {
+            let r = circle.at(k);
+            p.perceive(r, None, &mut y)?;
+            acc += y[0];
+        }
+        Ok(n1 as f64 / t.elapsed().as_secs_f64())
+    };
+    let perception_per_second = time_perception(
+        &mut Perceiver::new(&data.camera, &data.map)?.with_separable(&data.separable),
+    )?;
+    let predict_separable_per_second =
+        time_perception(&mut Perceiver::new(&data.camera, &data.map)?)?;
     let time_ctrl = |c: &mut dyn Controller| {
         let mut u = [0.0; 2];
         let t = Instant::now();
@@ -198,6 +208,7 @@ pub fn bench_closed_loop(settings: &BenchSettings) -> Result<StepsPerSecond, Sim
         steps_per_second: steps as f64 / seconds,
         threads,
         perception_per_second,
+        predict_separable_per_second,
         fast_fir_per_second,
         fir_controller_per_second,
         horizon: settings.horizon,

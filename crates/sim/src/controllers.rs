@@ -256,11 +256,12 @@ pub fn design(
     }
 }
 
-/// Designs all four (in [`ControllerKind::ALL`] order); `progress` is called after each.
+/// Designs all four (in [`ControllerKind::ALL`] order, in parallel on the current rayon pool;
+/// each synthesis is itself thread-count independent); `progress` is called after each.
 pub fn design_all(
     cfg: &SyntheticConfig,
     em: &ErrorModelStage,
-    progress: &dyn Fn(ControllerKind),
+    progress: &(dyn Fn(ControllerKind) + Sync),
 ) -> Result<Vec<Design>, SimError> {
     let eps_e = cfg.synthesis.nominal_eps_e.unwrap_or(em.model.r0);
     if !(eps_e.is_finite() && eps_e > 0.0) {
@@ -272,10 +273,13 @@ pub fn design_all(
             ),
         });
     }
-    let mut out = Vec::with_capacity(4);
-    for kind in ControllerKind::ALL {
-        out.push(design(cfg, em, kind, eps_e)?);
-        progress(kind);
-    }
-    Ok(out)
+    use rayon::prelude::*;
+    ControllerKind::ALL
+        .par_iter()
+        .map(|&kind| {
+            let d = design(cfg, em, kind, eps_e);
+            progress(kind);
+            d
+        })
+        .collect()
 }

@@ -24,6 +24,8 @@ pub struct TrainedPerception {
     pub camera: BlurryCircleCamera,
     /// The fitted map.
     pub map: LinearMap,
+    /// Its fused separable form (the loop's perception step for noiseless images).
+    pub separable: crate::perception::SeparableMap,
     /// Summary (serialisable).
     pub summary: DataSummary,
     /// Training positions `C x_d` (all training states, in order).
@@ -74,10 +76,7 @@ pub fn training_gain(cfg: &SyntheticConfig) -> Result<Mat, SimError> {
 /// Positions `C x_i` and errors `p(z_i) - C x_i` of a dataset.
 type PositionsAndErrors = (Vec<[f64; 2]>, Vec<[f64; 2]>);
 
-fn errors_of(
-    map: &LinearMap,
-    ds: &PerceptionDataset,
-) -> Result<PositionsAndErrors, SimError> {
+fn errors_of(map: &LinearMap, ds: &PerceptionDataset) -> Result<PositionsAndErrors, SimError> {
     let mut pos = Vec::with_capacity(ds.len());
     let mut err = Vec::with_capacity(ds.len());
     let mut y = [0.0; 2];
@@ -162,8 +161,11 @@ pub fn train_perception(cfg: &SyntheticConfig) -> Result<TrainedPerception, SimE
         holdout_max_abs,
         seconds: t0.elapsed().as_secs_f64(),
     };
+    let (h, w) = (cfg.camera.height, cfg.camera.width);
+    let separable = crate::perception::SeparableMap::new(&fit.map, h, w)?;
     Ok(TrainedPerception {
         camera,
+        separable,
         map: fit.map,
         summary,
         training_positions,

@@ -52,6 +52,8 @@ pub struct PositionErrorOracle<'a> {
     pub camera: &'a BlurryCircleCamera,
     /// Map.
     pub map: &'a LinearMap,
+    /// Its separable form.
+    pub separable: &'a crate::perception::SeparableMap,
     /// Seed of the pixel noise (noisy cameras only).
     pub noise_seed: u64,
 }
@@ -65,7 +67,8 @@ impl ErrorOracle for PositionErrorOracle<'_> {
     }
     fn error(&self, x: &[f64], e: &mut [f64]) {
         let pos = [x[0], x[1]];
-        let out = Perceiver::new(self.camera, self.map).and_then(|mut p| {
+        let out = Perceiver::new(self.camera, self.map).and_then(|p| {
+            let mut p = p.with_separable(self.separable);
             if p.is_noisy() {
                 let seed = self.noise_seed
                     ^ x[0].to_bits().rotate_left(17)
@@ -312,6 +315,7 @@ pub fn build_error_model(
     let oracle = PositionErrorOracle {
         camera: &data.camera,
         map: &data.map,
+        separable: &data.separable,
         noise_seed: cfg.seeds().pixel_noise,
     };
     let slope_at = |r: f64| -> Result<SlopeEstimate, SimError> {

@@ -152,6 +152,7 @@ pub fn run_experiment(cfg: &SyntheticConfig, progress: bool) -> Result<Experimen
     let setup = RolloutSetup {
         camera: &perception.camera,
         map: &perception.map,
+        separable: &perception.separable,
         safe_set: &em.safe_set,
         circle: cfg.reference.to_circle(),
         settings: &cfg.rollouts,

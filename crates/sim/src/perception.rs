@@ -13,11 +13,87 @@ use sightline_vision::{BlurryCircleCamera, Camera, LinearMap};
 
 use crate::error::SimError;
 
+/// The separable form of a 2-output linear map: `y_k = b_k + sum_i gy[i] (W_k[i, :] . gx)`,
+/// with the weights widened to `f64` once (exact: every `f32` is an `f64`) and both outputs
+/// computed in one pass over the rows (8 independent accumulators per output, so the loop
+/// vectorises). Equal to `LinearMap::predict_separable` up to the rounding of a differently
+/// ordered sum (tested to `1e-12` relative).
+#[derive(Debug, Clone)]
+pub struct SeparableMap {
+    width: usize,
+    height: usize,
+    w0: Vec<f64>,
+    w1: Vec<f64>,
+    b: [f64; 2],
+}
+
+#[inline]
+fn dot8(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let mut ca = a.chunks_exact(8);
+    let mut cb = b.chunks_exact(8);
+    for (x, y) in (&mut ca).zip(&mut cb) {
+        for l in 0..8 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let mut s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+    for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
+        s += x * y;
+    }
+    s
+}
+
+impl SeparableMap {
+    /// The separable form of `map` for images of `height x width` (map input = `height * width`,
+    /// output = 2).
+    pub fn new(map: &LinearMap, height: usize, width: usize) -> Result<Self, SimError> {
+        if map.output_dim() != 2 {
+            return Err(SimError::DimensionMismatch {
+                what: "perception map output (positions)",
+                expected: 2,
+                got: map.output_dim(),
+            });
+        }
+        if map.input_dim() != height * width {
+            return Err(SimError::DimensionMismatch {
+                what: "perception map input (camera pixels)",
+                expected: height * width,
+                got: map.input_dim(),
+            });
+        }
+        let w = map.weights();
+        let p = height * width;
+        Ok(Self {
+            width,
+            height,
+            w0: w[..p].iter().map(|&v| v as f64).collect(),
+            w1: w[p..2 * p].iter().map(|&v| v as f64).collect(),
+            b: [map.intercept()[0], map.intercept()[1]],
+        })
+    }
+
+    /// `y = p(gy gx^T)`; `gx` has `width` entries and `gy` `height`.
+    #[inline]
+    pub fn predict(&self, gx: &[f64], gy: &[f64], y: &mut [f64; 2]) {
+        let (mut s0, mut s1) = (0.0, 0.0);
+        let rows0 = self.w0.chunks_exact(self.width);
+        let rows1 = self.w1.chunks_exact(self.width);
+        for ((r0, r1), &g) in rows0.zip(rows1).zip(gy).take(self.height) {
+            s0 += g * dot8(r0, gx);
+            s1 += g * dot8(r1, gx);
+        }
+        y[0] = self.b[0] + s0;
+        y[1] = self.b[1] + s1;
+    }
+}
+
 /// Reusable buffers for `y = p(q(pos))` (one per thread or rollout).
 #[derive(Debug, Clone)]
 pub struct Perceiver<'a> {
     camera: &'a BlurryCircleCamera,
     map: &'a LinearMap,
+    separable: Option<&'a SeparableMap>,
     gx: Vec<f64>,
     gy: Vec<f64>,
     image: Vec<f32>,
@@ -46,11 +122,19 @@ impl<'a> Perceiver<'a> {
         Ok(Self {
             camera,
             map,
+            separable: None,
             gx: vec![0.0; w],
             gy: vec![0.0; h],
             image: if noisy { vec![0.0; w * h] } else { Vec::new() },
             noisy,
         })
+    }
+
+    /// Uses the fused separable predictor [`SeparableMap`] (built once, shared) instead of
+    /// `LinearMap::predict_separable` for noiseless images.
+    pub fn with_separable(mut self, map: &'a SeparableMap) -> Self {
+        self.separable = Some(map);
+        self
     }
 
     /// Whether the camera adds pixel noise (then `rng` is required by [`Perceiver::perceive`]).
@@ -72,7 +156,10 @@ impl<'a> Perceiver<'a> {
         } else {
             self.camera
                 .separable_factors(&pos, &mut self.gx, &mut self.gy)?;
-            self.map.predict_separable(&self.gx, &self.gy, y)?;
+            match &self.separable {
+                Some(s) => s.predict(&self.gx, &self.gy, y),
+                None => self.map.predict_separable(&self.gx, &self.gy, y)?,
+            }
         }
         Ok(())
     }

@@ -47,6 +47,8 @@ pub struct RolloutSetup<'a> {
     pub camera: &'a BlurryCircleCamera,
     /// Perception map.
     pub map: &'a LinearMap,
+    /// Its separable form (used for noiseless images).
+    pub separable: &'a crate::perception::SeparableMap,
     /// Safe set (training positions, `S`, `r`).
     pub safe_set: &'a SafeSet,
     /// Nominal circle.
@@ -133,7 +135,7 @@ pub fn run_rollout(
     let steps = s.steps;
     let mut ctrl = controller.clone();
     ctrl.reset();
-    let mut perceiver = Perceiver::new(setup.camera, setup.map)?;
+    let mut perceiver = Perceiver::new(setup.camera, setup.map)?.with_separable(setup.separable);
     let mut rng = item_rng(setup.seed, index);
     let mut noise_rng = item_rng(setup.noise_seed, index);
     let d = uniform2(&mut rng, s.initial_position_perturbation);

@@ -107,3 +107,52 @@ fn short_horizon_is_rejected() {
     let r = FirResponse::zeros(4, 2, 2, 1, false);
     assert!(FastFirController::new(&r).is_err());
 }
+
+/// The fused separable predictor against `LinearMap::predict_separable` and against the full
+/// rendered image through `LinearMap::predict` (two independent evaluations of `W z + b`).
+#[test]
+fn separable_map_equals_predict_separable_and_full_render() {
+    use sightline_sim::perception::SeparableMap;
+    use sightline_vision::{BlurryCircleCamera, Camera, CameraConfig, LinearMap};
+    let (h, w) = (24, 40);
+    let camera = BlurryCircleCamera::new(CameraConfig {
+        width: w,
+        height: h,
+        sigma: 0.5,
+        ..CameraConfig::default()
+    })
+    .unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let weights: Vec<f32> = (0..2 * h * w)
+        .map(|_| rng.random_range(-1.0f32..1.0))
+        .collect();
+    let map = LinearMap::new(2, h * w, weights, vec![0.25, -0.5]).unwrap();
+    let sep = SeparableMap::new(&map, h, w).unwrap();
+    let (mut gx, mut gy) = (vec![0.0; w], vec![0.0; h]);
+    let mut img = vec![0.0f32; h * w];
+    for _ in 0..50 {
+        let pos = [rng.random_range(-2.5..2.5), rng.random_range(-2.5..2.5)];
+        camera.separable_factors(&pos, &mut gx, &mut gy).unwrap();
+        let mut a = [0.0; 2];
+        let mut b = [0.0; 2];
+        sep.predict(&gx, &gy, &mut a);
+        map.predict_separable(&gx, &gy, &mut b).unwrap();
+        camera.render(&pos, None, &mut img).unwrap();
+        let mut c = [0.0; 2];
+        map.predict(&img, &mut c).unwrap();
+        let scale: f64 = map.weights().iter().map(|v| v.abs() as f64).sum::<f64>() / 2.0;
+        for k in 0..2 {
+            // Same products in another order (f64): ~1e-16 * sum |W z| <= 1e-13 * scale.
+            assert!(
+                (a[k] - b[k]).abs() <= 1e-12 * (1.0 + scale),
+                "{a:?} vs {b:?}"
+            );
+            // The rendered image is rounded to f32 per pixel (relative 6e-8 of each pixel,
+            // products summed in f32 lanes): allow 1e-5 of the absolute sum.
+            assert!(
+                (a[k] - c[k]).abs() <= 1e-5 * (1.0 + scale),
+                "{a:?} vs {c:?}"
+            );
+        }
+    }
+}
