@@ -29,13 +29,13 @@ use crate::perception::Perceiver;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BenchSettings {
-    /// Rollouts timed [64].
+    /// Rollouts timed \[64\].
     pub rollouts: usize,
-    /// Steps per rollout [2000].
+    /// Steps per rollout \[2000\].
     pub steps: usize,
     /// Threads of the timing pool [`None`: rayon's default, one per core].
     pub threads: Option<usize>,
-    /// FIR horizon of the controller [200].
+    /// FIR horizon of the controller \[200\].
     pub horizon: usize,
 }
 

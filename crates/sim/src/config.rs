@@ -21,7 +21,7 @@ use crate::error::{invalid, SimError};
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SyntheticConfig {
-    /// Base seed [0]. Every random choice uses a seed derived from it and a fixed purpose tag
+    /// Base seed \[0\]. Every random choice uses a seed derived from it and a fixed purpose tag
     /// (see [`SyntheticConfig::seeds`]), so one number reproduces the whole run.
     pub seed: u64,
     /// The synthetic camera.
@@ -44,21 +44,21 @@ pub struct SyntheticConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CameraSettings {
-    /// Image width in pixels [64].
+    /// Image width in pixels \[64\].
     pub width: usize,
-    /// Image height in pixels [64].
+    /// Image height in pixels \[64\].
     pub height: usize,
-    /// World interval `[x_min, x_max]` shown by the image [`[-2, 2]`].
+    /// World interval `[x_min, x_max]` shown by the image (default `[-2, 2]`).
     pub fov_x: [f64; 2],
-    /// World interval `[y_min, y_max]` shown by the image [`[-2, 2]`].
+    /// World interval `[y_min, y_max]` shown by the image (default `[-2, 2]`).
     pub fov_y: [f64; 2],
-    /// Blob standard deviation in world units [0.6]: wide enough that the linear map's error
+    /// Blob standard deviation in world units \[0.6\]: wide enough that the linear map's error
     /// grows slowly enough away from the training data for the robust program to be feasible
     /// (with 0.2 it is infeasible at every radius; see `crates/sim/RESULTS.md`).
     pub sigma: f64,
-    /// Peak brightness [1].
+    /// Peak brightness \[1\].
     pub intensity: f64,
-    /// Standard deviation of i.i.d. Gaussian pixel noise [0]. With 0 the loop uses the exact
+    /// Standard deviation of i.i.d. Gaussian pixel noise \[0\]. With 0 the loop uses the exact
     /// separable render-and-predict identity; with noise it renders full images.
     pub pixel_noise_std: f64,
 }
@@ -99,11 +99,11 @@ impl CameraSettings {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ReferenceSettings {
-    /// Centre [`[0, 0]`].
+    /// Centre (default `[0, 0]`).
     pub center: [f64; 2],
-    /// Radius [1].
+    /// Radius \[1\].
     pub radius: f64,
-    /// Steps per revolution [200] (20 s at `dt = 0.1`). With 100 the LQR data-collecting
+    /// Steps per revolution \[200\] (20 s at `dt = 0.1`). With 100 the LQR data-collecting
     /// controller lags the reference by about 0.15 (radius 0.85 instead of 1), so the reference
     /// is far from the training data (`r_ref ~ 0.17-0.28`) and the robust program is
     /// infeasible.
@@ -137,25 +137,25 @@ impl ReferenceSettings {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainingSettings {
-    /// Time step `dt` of the double integrator [0.1].
+    /// Time step `dt` of the double integrator \[0.1\].
     pub dt: f64,
-    /// Training trajectories (fit the map) [4].
+    /// Training trajectories (fit the map) \[4\].
     pub trajectories: usize,
-    /// Validation trajectories (choose the ridge weight) [2].
+    /// Validation trajectories (choose the ridge weight) \[2\].
     pub validation_trajectories: usize,
-    /// Hold-out trajectories (test errors for the error profile) [4].
+    /// Hold-out trajectories (test errors for the error profile) \[4\].
     pub holdout_trajectories: usize,
-    /// Steps per trajectory [250]: one revolution of the default reference plus a quarter, so
+    /// Steps per trajectory \[250\]: one revolution of the default reference plus a quarter, so
     /// the arc where each trajectory starts (and lags behind at first) is covered again.
     pub steps: usize,
-    /// Bound `b` of the uniform perturbation `||v_k||_inf <= b` [0.1].
+    /// Bound `b` of the uniform perturbation `||v_k||_inf <= b` \[0.1\].
     pub perturbation: f64,
-    /// LQR state weight `q` (`Q = q I`) of the data-collecting controller [1].
+    /// LQR state weight `q` (`Q = q I`) of the data-collecting controller \[1\].
     pub lqr_q: f64,
-    /// LQR input weight `rho` (`R = rho I`) [1].
+    /// LQR input weight `rho` (`R = rho I`) \[1\].
     pub lqr_r: f64,
     /// Ridge weights tried; the one with the smallest validation MSE is used
-    /// [9 log-spaced values 1e-6 .. 1e2].
+    /// \[9 log-spaced values 1e-6 .. 1e2\].
     pub lambdas: Vec<f64>,
 }
 
@@ -180,23 +180,23 @@ impl Default for TrainingSettings {
 #[serde(default, deny_unknown_fields)]
 pub struct ErrorModelSettings {
     /// Radius `r` of the balls around training positions in which the slope is estimated and
-    /// the slope bound is assumed. Omitted [default]: the automatic rule picks, among
+    /// the slope bound is assumed. Omitted \[default\]: the automatic rule picks, among
     /// `radius_candidates`, the radius whose robust program has the smallest `gamma_min` (one
     /// exact linear-fractional solve per candidate); ties and the all-infeasible case go to the
     /// smallest robustness-row left-hand side (reported).
     pub radius: Option<f64>,
-    /// Candidates of the automatic radius rule [`[0.1, 0.2, 0.3, 0.5, 0.75]`] (world units).
+    /// Candidates of the automatic radius rule (default `[0.1, 0.2, 0.3, 0.5, 0.75]`) (world units).
     pub radius_candidates: Vec<f64>,
-    /// Grid points per axis of each ball for the slope estimate [16]: a `m x m` cell-centre grid
+    /// Grid points per axis of each ball for the slope estimate \[16\]: a `m x m` cell-centre grid
     /// is an `eps`-cover with `eps = r/m` (Prop. 3.2).
     pub grid_points_per_axis: usize,
-    /// Largest number of training positions whose balls are sampled [200]; with more, an evenly
+    /// Largest number of training positions whose balls are sampled \[200\]; with more, an evenly
     /// strided subset (every `ceil(N/200)`-th point) is used. `R0` always uses all of them.
     pub max_slope_points: usize,
     /// Positions drawn uniformly over the field of view as far test points of the error
-    /// profile (in addition to the hold-out trajectories) [2000].
+    /// profile (in addition to the hold-out trajectories) \[2000\].
     pub test_points: usize,
-    /// Bin width (world units) of the binned maximum in the error profile [0.02].
+    /// Bin width (world units) of the binned maximum in the error profile \[0.02\].
     pub profile_bin_width: f64,
 }
 
@@ -218,16 +218,16 @@ impl Default for ErrorModelSettings {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SynthesisSettings {
-    /// FIR horizon `T` [200].
+    /// FIR horizon `T` \[200\].
     pub horizon: usize,
-    /// Controller feedthrough (`u_k` may use `y_k`) [false: strictly proper, the paper's eq. 7].
+    /// Controller feedthrough (`u_k` may use `y_k`) \[false: strictly proper, the paper's eq. 7\].
     pub feedthrough: bool,
     /// Sensor-noise scale `eps_e` assumed by the nominal designs [omitted: `R0`, the naive
     /// assumption that the map is as accurate everywhere as on its training data].
     pub nominal_eps_e: Option<f64>,
-    /// Interior-point iteration limit of every conic solve [200].
+    /// Interior-point iteration limit of every conic solve \[200\].
     pub max_iter: u32,
-    /// Velocity scale `s` of the synthesis coordinates `x' = diag(1, s, 1, s) x` [0.1].
+    /// Velocity scale `s` of the synthesis coordinates `x' = diag(1, s, 1, s) x` \[0.1\].
     ///
     /// The perception error depends on the position only, so Theorem 4.1 needs only
     /// `||C Phi_xe||` (position rows); the robust program bounds the full `||Phi_xe||_L1`,
@@ -238,7 +238,7 @@ pub struct SynthesisSettings {
     /// exactly the paper's `Q = I`, and the controller's map `y -> u` does not depend on the
     /// coordinates.
     pub velocity_scale: f64,
-    /// Relative pessimism `eta` of the model the robust designs are synthesised for [1e-5]
+    /// Relative pessimism `eta` of the model the robust designs are synthesised for \[1e-5\]
     /// (see [`crate::controllers`]); certificates always use the honest model.
     pub design_margin: f64,
 }
@@ -260,17 +260,17 @@ impl Default for SynthesisSettings {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RolloutSettings {
-    /// Rollouts per controller [200].
+    /// Rollouts per controller \[200\].
     pub count: usize,
-    /// Steps per rollout [400] (two revolutions of the default reference).
+    /// Steps per rollout \[400\] (two revolutions of the default reference).
     pub steps: usize,
-    /// Initial position drawn uniformly in `r_0 +- a` per axis, at rest [0.02]. Covered by the
+    /// Initial position drawn uniformly in `r_0 +- a` per axis, at rest \[0.02\]. Covered by the
     /// certificate as a waypoint step `w_{-1}` (so `Delta_ref >= a`).
     pub initial_position_perturbation: f64,
-    /// Per-rollout constant offset of the reference, uniform in `+- a` per axis [0.02]; adds `a`
+    /// Per-rollout constant offset of the reference, uniform in `+- a` per axis \[0.02\]; adds `a`
     /// to `r_ref`.
     pub reference_offset: f64,
-    /// Per-step i.i.d. uniform perturbation of the reference, `+- b` per axis [0]; adds `2 b`
+    /// Per-step i.i.d. uniform perturbation of the reference, `+- b` per axis \[0\]; adds `2 b`
     /// to `Delta_ref` and `b` to `r_ref`.
     pub reference_noise: f64,
     /// Stop a rollout when its position leaves the field of view [false: keep going, the image
@@ -295,7 +295,7 @@ impl Default for RolloutSettings {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum SaveDataset {
-    /// Save when the training images take at most 16 MiB [default].
+    /// Save when the training images take at most 16 MiB \[default\].
     #[default]
     Auto,
     /// Always save.
@@ -308,9 +308,9 @@ pub enum SaveDataset {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OutputSettings {
-    /// Training dataset (`training_dataset.npz`: states, images, labels) [auto].
+    /// Training dataset (`training_dataset.npz`: states, images, labels) \[auto\].
     pub save_dataset: SaveDataset,
-    /// The fitted map as JSON (`perception_map.json`) [true].
+    /// The fitted map as JSON (`perception_map.json`) \[true\].
     pub save_map: bool,
 }
 
