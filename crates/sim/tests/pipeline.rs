@@ -250,3 +250,68 @@ fn reproduce_writes_the_report_and_refuses_to_overwrite() {
     assert!(reproduce_synthetic(&bad, &out2, &forced).is_err());
     assert!(!out2.exists());
 }
+
+/// A controller that pushes the state out of the camera's view: the rollout must not fail; the
+/// step is flagged, and with `stop_on_left_view` the rollout stops with full-length series.
+#[test]
+fn leaving_the_field_of_view_is_recorded_not_fatal() {
+    use sightline_lti::{Mat, StateSpaceController};
+    use sightline_robust::{ErrorDataset, Norm, SafeSet};
+    use sightline_sim::controllers::LoopController;
+    use sightline_sim::perception::SeparableMap;
+    use sightline_sim::rollout::{run_rollout, RolloutSetup};
+    use sightline_vision::{BlurryCircleCamera, CameraConfig, LinearMap};
+
+    let camera = BlurryCircleCamera::new(CameraConfig {
+        width: 16,
+        height: 16,
+        ..CameraConfig::default()
+    })
+    .unwrap();
+    // A map that always answers the origin, and a static gain u = 0.5 (y - r) = -0.5 r:
+    // the blob accelerates away from the circle and leaves [-2, 2]^2 within 40 steps.
+    let map = LinearMap::new(2, 256, vec![0.0; 512], vec![0.0, 0.0]).unwrap();
+    let sep = SeparableMap::new(&map, 16, 16).unwrap();
+    let ctrl = LoopController::StateSpace(
+        StateSpaceController::new(
+            Mat::zeros(0, 0),
+            Mat::zeros(0, 2),
+            Mat::zeros(2, 0),
+            Mat::identity(2, 2) * 0.5,
+        )
+        .unwrap(),
+    );
+    let data = ErrorDataset::new(&[vec![1.0, 0.0]], &[vec![0.0, 0.0]], Norm::Inf).unwrap();
+    let safe = SafeSet::new(data, 0.5, 0.3).unwrap();
+    for stop in [false, true] {
+        let settings = sightline_sim::config::RolloutSettings {
+            count: 1,
+            steps: 120,
+            stop_on_left_view: stop,
+            ..Default::default()
+        };
+        let setup = RolloutSetup {
+            camera: &camera,
+            map: &map,
+            separable: &sep,
+            safe_set: &safe,
+            circle: sightline_vision::CircleReference::default(),
+            settings: &settings,
+            dt: 0.1,
+            seed: 1,
+            noise_seed: 2,
+        };
+        let t = run_rollout(&setup, &ctrl, Some(0.2), 0).unwrap();
+        let k = t.left_view_at.expect("the rollout leaves the view");
+        assert!(k > 0 && k < 120);
+        assert_eq!(t.tracking.len(), 120);
+        assert_eq!(t.in_safe_set.len(), 120);
+        assert!(t
+            .tracking
+            .iter()
+            .chain(&t.perception)
+            .all(|v| v.is_finite()));
+        assert_eq!(t.stopped_at, stop.then_some(k));
+        assert!(t.left_safe_set());
+    }
+}
