@@ -47,6 +47,9 @@ pub enum CliError {
     /// Invalid input to the robust layer.
     #[error(transparent)]
     Robust(#[from] sightline_robust::RobustError),
+    /// The synthetic experiment failed (bad config, existing results, I/O).
+    #[error(transparent)]
+    Sim(#[from] sightline_sim::SimError),
     /// Command-line usage.
     #[error("{0}")]
     Usage(String),

@@ -18,6 +18,32 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
+enum Experiment {
+    /// The synthetic 64x64 blurry-circle camera with a linear pixel map (Figure 3, left).
+    Synthetic {
+        /// Output directory.
+        #[arg(long, default_value = "out/synthetic")]
+        out: PathBuf,
+        /// Number of closed-loop rollouts per controller (default from the config: 200).
+        #[arg(long)]
+        rollouts: Option<usize>,
+        /// Base seed of every random choice (default from the config).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// TOML config of the experiment (`sightline reproduce synthetic --print-config` shows
+        /// the defaults).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Overwrite an output directory that already holds results.
+        #[arg(long)]
+        force: bool,
+        /// Print the (default or given) experiment config as TOML and exit.
+        #[arg(long)]
+        print_config: bool,
+    },
+}
+
+#[derive(Subcommand)]
 enum Command {
     /// Solve a synthesis problem (nominal, or robust with a [robust] table) and print a summary.
     Synth {
@@ -77,6 +103,11 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Reproduce an experiment of Section 5 (figures, tables, data, manifest).
+    Reproduce {
+        #[command(subcommand)]
+        experiment: Experiment,
+    },
     /// Time the syntheses (medians of repeated runs) and print a Markdown table.
     Bench {
         /// Repetitions per case.
@@ -131,6 +162,30 @@ fn save_if_ok(
         ),
     }
     Ok(())
+}
+
+fn reproduce_summary(s: &sightline_sim::SyntheticSummary) -> String {
+    let f = |v: Option<f64>| v.map_or_else(|| "n/a".to_string(), |x| format!("{x:.4}"));
+    let mut out = format!(
+        "{:<14} {:>9} {:>10} {:>14} {:>12} {:>14}\n",
+        "controller", "certified", "gamma", "worst tracking", "left X_gamma", "max |e|"
+    );
+    for c in &s.controllers {
+        out.push_str(&format!(
+            "{:<14} {:>9} {:>10} {:>14} {:>12} {:>14}\n",
+            c.label,
+            if c.certified { "yes" } else { "no" },
+            f(c.certified_gamma),
+            f(c.worst_tracking_median),
+            f(c.safe_set_exit_share),
+            f(c.max_perception_error)
+        ));
+    }
+    out.push_str(&format!(
+        "certificate violations (a rollout above its certified gamma): {}\n",
+        s.certificate_violations
+    ));
+    out
 }
 
 fn run(cli: Cli) -> Result<i32, CliError> {
@@ -255,6 +310,61 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             }
             Ok(exit::OK)
         }
+        Command::Reproduce { experiment } => match experiment {
+            Experiment::Synthetic {
+                out,
+                rollouts,
+                seed,
+                config,
+                force,
+                print_config,
+            } => {
+                let mut cfg = match &config {
+                    Some(p) => {
+                        let text = std::fs::read_to_string(p).map_err(|source| CliError::Read {
+                            path: p.display().to_string(),
+                            source,
+                        })?;
+                        toml::from_str::<sightline_sim::SyntheticConfig>(&text).map_err(|e| {
+                            CliError::Parse {
+                                path: p.display().to_string(),
+                                message: e.to_string(),
+                            }
+                        })?
+                    }
+                    None => sightline_sim::SyntheticConfig::default(),
+                };
+                if let Some(n) = rollouts {
+                    cfg.rollouts.count = n;
+                }
+                if let Some(sd) = seed {
+                    cfg.seed = sd;
+                }
+                if print_config {
+                    print!(
+                        "{}",
+                        toml::to_string(&cfg).map_err(|e| CliError::Usage(e.to_string()))?
+                    );
+                    return Ok(exit::OK);
+                }
+                let opts = sightline_sim::RunOptions {
+                    force,
+                    progress: true,
+                    command_line: std::env::args().collect(),
+                };
+                let summary = sightline_sim::reproduce_synthetic(&cfg, &out, &opts)?;
+                print!("{}", reproduce_summary(&summary));
+                println!(
+                    "results written to {} (summary.md, figures, CSV data, manifest.json)",
+                    out.display()
+                );
+                Ok(if summary.certificate_violations == 0 {
+                    exit::OK
+                } else {
+                    exit::FAILURE
+                })
+            }
+        },
         Command::Bench { runs, quick, json } => {
             if runs == 0 {
                 return Err(CliError::Usage("--runs must be at least 1".into()));
