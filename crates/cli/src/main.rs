@@ -119,6 +119,10 @@ enum Command {
         /// Print JSON instead of Markdown.
         #[arg(long)]
         json: bool,
+        /// Time the closed-loop step of the synthetic camera loop (render + perceive + control)
+        /// instead of the syntheses.
+        #[arg(long)]
+        closed_loop: bool,
     },
     /// List the built-in configs, or print one.
     Presets {
@@ -365,9 +369,40 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                 })
             }
         },
-        Command::Bench { runs, quick, json } => {
+        Command::Bench {
+            runs,
+            quick,
+            json,
+            closed_loop,
+        } => {
             if runs == 0 {
                 return Err(CliError::Usage("--runs must be at least 1".into()));
+            }
+            if closed_loop {
+                let mut results = Vec::with_capacity(runs);
+                for _ in 0..runs {
+                    results.push(sightline_sim::bench_closed_loop(
+                        &sightline_sim::BenchSettings::default(),
+                    )?);
+                }
+                results.sort_by(|a, b| a.steps_per_second.total_cmp(&b.steps_per_second));
+                let median = &results[results.len() / 2];
+                if json {
+                    println!("{}", serde_json::to_string_pretty(&results).expect("json"));
+                } else {
+                    println!(
+                        "closed-loop step (64x64 render + linear map + FIR controller, T = 200): median {:.0} steps/s over {} runs on {} threads ({} steps per run)",
+                        median.steps_per_second,
+                        runs,
+                        median.threads,
+                        median.steps
+                    );
+                    println!(
+                        "  one thread, per stage: perception {:.0}/s, separable predict {:.0}/s, FIR controller {:.0}/s",
+                        median.perception_per_second, median.predict_separable_per_second, median.fast_fir_per_second
+                    );
+                }
+                return Ok(exit::OK);
             }
             let rows = bench::run(runs, quick, &mut |case| eprintln!("bench: {case}"))?;
             if json {
