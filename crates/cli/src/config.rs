@@ -76,10 +76,10 @@ pub struct CostTable {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NoiseTable {
-    /// Scale of the process disturbance `w` [1.0].
+    /// Scale of the process disturbance `w` (default: 1.0).
     #[serde(default = "one")]
     pub eps_w: f64,
-    /// Scale of the perception error `e` [1.0].
+    /// Scale of the perception error `e` (default: 1.0).
     #[serde(default = "one")]
     pub eps_e: f64,
 }
@@ -103,13 +103,13 @@ pub enum ObjectiveName {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SynthesisTable {
-    /// `"l1"` or `"h2"` [`"l1"`].
+    /// `"l1"` or `"h2"` (default: `"l1"`).
     #[serde(default)]
     pub objective: ObjectiveName,
-    /// FIR horizon `T` [200].
+    /// FIR horizon `T` (default: 200).
     #[serde(default = "default_horizon")]
     pub horizon: usize,
-    /// Controller feedthrough [false].
+    /// Controller feedthrough (default: false).
     #[serde(default)]
     pub feedthrough: bool,
     /// Optional bound on `||Phi_xe||_L1`.
@@ -147,7 +147,7 @@ pub struct RobustTable {
     pub r_ref: f64,
     /// States counted in the tracking error `[I 0] x` (zero-based); all states by default.
     pub tracking_states: Option<Vec<usize>>,
-    /// Largest `gamma` the search may consider [no limit: found automatically].
+    /// Largest `gamma` the search may consider (default: no limit: found automatically).
     pub gamma_max: Option<f64>,
 }
 

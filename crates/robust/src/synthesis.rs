@@ -82,15 +82,15 @@ pub enum RobustObjective {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SearchSettings {
-    /// Largest `gamma` considered [none: the search extends the grid until the objective rises].
+    /// Largest `gamma` considered (default: none: the search extends the grid until the objective rises).
     pub gamma_max: Option<f64>,
-    /// Stop when the bracket in `log10(gamma/gamma_min - 1)` is narrower than this [1e-4].
+    /// Stop when the bracket in `log10(gamma/gamma_min - 1)` is narrower than this (default: 1e-4).
     pub log_width: f64,
-    /// ... or when the objective varies by less than this (relative) over the bracket [1e-7].
+    /// ... or when the objective varies by less than this (relative) over the bracket (default: 1e-7).
     pub objective_flatness: f64,
-    /// Hard cap on the number of evaluations [60].
+    /// Hard cap on the number of evaluations (default: 60).
     pub max_evaluations: usize,
-    /// Evaluate the two points of a round in parallel [true].
+    /// Evaluate the two points of a round in parallel (default: true).
     pub parallel: bool,
 }
 
