@@ -4,15 +4,21 @@
 //! # The program
 //!
 //! With `Z(gamma) = diag(Q^1/2, R^1/2) Phi diag(Delta_ref H, gamma I)`, the tracking block
-//! `T = [I 0] Phi_xw H` (all states by default: in the tracking-error form the whole state is the
-//! tracking error) and the error model `(S, R0, r)`,
+//! `T = [I 0] Phi_xw H` and the error model `(S, R0, r)`,
 //!
 //! ```text
 //! f(gamma) = min_Phi  ||Z(gamma)||            (L1, or the squared H2 norm: robust LQG)
 //!   s.t.  Phi achievable, FIR of horizon T,
-//!         (S + R0/r) ||Phi_xe|| + (Delta_ref/r) ||T|| + r_ref/r <= 1            (robustness)
-//!         c (Delta_ref ||T|| + r_ref) + R0 <= gamma (1 - S ||Phi_xe||)            (gamma)
+//!         (S + R0/r) ||[I 0] Phi_xe|| + (Delta_ref/r) ||T|| + r_ref/r <= 1        (robustness)
+//!         c (Delta_ref ||T|| + r_ref) + R0 <= gamma (1 - S ||[I 0] Phi_xe||)        (gamma)
 //! ```
+//!
+//! `[I 0]` selects the tracked states (`tracking_states`; all by default: in the tracking-error
+//! form the whole state is the tracking error). They are the states in which the distance to the
+//! training data is measured and on which the perception error depends: when `e` depends on the
+//! positions only (an image of a position), Lemma 3.1 and Theorem 4.1 hold with every distance
+//! measured on the positions, so only the position rows of `Phi_xe` and `Phi_xw H` enter. (The
+//! paper's augmented state `[xi - r; r]` has `[I 0] Phi_xe = Phi_xe`, the reference rows being zero.)
 //!
 //! with `c = max(1, S)`. The paper writes `c = 1`; the proof of Theorem 4.1 gives the error bound
 //! `gamma* = (S ||xhat - x_d|| + R0) / (1 - S ||Phi_xe||)`, which the `gamma` row implies for
@@ -92,6 +98,10 @@ pub struct SearchSettings {
     pub max_evaluations: usize,
     /// Evaluate the two points of a round in parallel (default: true).
     pub parallel: bool,
+    /// The robustness row is imposed as `<= 1 - condition_margin` (default: 1e-6), so that the
+    /// returned response satisfies Theorem 4.1's condition although the solver meets active rows
+    /// only to its tolerance.
+    pub condition_margin: f64,
 }
 
 impl Default for SearchSettings {
@@ -102,6 +112,7 @@ impl Default for SearchSettings {
             objective_flatness: 1e-8,
             max_evaluations: 60,
             parallel: true,
+            condition_margin: 1e-6,
         }
     }
 }
@@ -200,6 +211,14 @@ impl RobustProblem {
                 "a finite width > 0 (decades)",
             ));
         }
+        let cm = self.search.condition_margin;
+        if !(cm.is_finite() && (0.0..0.5).contains(&cm)) {
+            return Err(bad(
+                "condition_margin",
+                cm,
+                "a number in [0, 0.5), for example 1e-6",
+            ));
+        }
         if self.search.max_evaluations < 4 {
             return Err(bad(
                 "max_evaluations",
@@ -228,11 +247,17 @@ impl RobustProblem {
         )
     }
 
+    /// `[I 0] Phi_xe` and `[I 0] Phi_xw H`, with `[I 0]` the tracked states.
     fn blocks(&self) -> (Block, Block) {
         let (n, m, p) = (self.system.n(), self.system.m(), self.system.p());
+        let sel = self.selection();
+        let mut left = Mat::zeros(sel.nrows(), n + m);
+        left.view_mut((0, 0), (sel.nrows(), n)).copy_from(&sel);
+        let mut right = Mat::zeros(n + p, p);
+        right.view_mut((n, 0), (p, p)).fill_with_identity();
         (
-            Block::phi_xe(n, m, p),
-            Block::phi_xw_h(&self.selection(), self.system.h(), m, p),
+            Block::new("phi_xe", left, right),
+            Block::phi_xw_h(&sel, self.system.h(), m, p),
         )
     }
 
@@ -263,7 +288,7 @@ impl RobustProblem {
                 (self.task.delta_ref / radius, trk),
             ],
             constant: self.task.r_ref / radius,
-            bound: 1.0,
+            bound: 1.0 - self.search.condition_margin,
         }
     }
 
