@@ -227,19 +227,22 @@ pub struct SynthesisSettings {
     pub nominal_eps_e: Option<f64>,
     /// Interior-point iteration limit of every conic solve \[200\].
     pub max_iter: u32,
-    /// Velocity scale `s` of the synthesis coordinates `x' = diag(1, s, 1, s) x` \[0.1\].
+    /// Velocity scale `s` of the synthesis coordinates `x' = diag(1, s, 1, s) x` \[1: the
+    /// paper's coordinates\].
     ///
-    /// The perception error depends on the position only, so Theorem 4.1 needs only
-    /// `||C Phi_xe||` (position rows); the robust program bounds the full `||Phi_xe||_L1`,
-    /// velocity rows included, which in the original units (`s = 1`, the paper's plant) are
-    /// about `1/dt` times the position rows and dominate. In scaled coordinates the velocity
-    /// rows count `s`-fold, so `||T Phi_xe|| >= ||C Phi_xe||` for every `s > 0`: the certificate
-    /// stays valid, and less conservative for small `s`. `Q'^1/2 = T^-1` keeps the objective
-    /// exactly the paper's `Q = I`, and the controller's map `y -> u` does not depend on the
-    /// coordinates.
+    /// The robust program and the certificate measure `Phi_xe` and `Phi_xw H` on the position
+    /// rows only (`tracking_states = [0, 2]`: the perception error depends on the position), and
+    /// the position rows, the objective (`Q'^1/2 = T^-1` keeps the paper's `Q = I`) and the
+    /// controller's map `y -> u` do not depend on `s`: the program is the same for every `s > 0`
+    /// and `s` only changes the numerical scaling of the velocity variables. (Before the robust
+    /// crate applied the selection to `Phi_xe`, `s = 0.1` was the default to shrink the velocity
+    /// rows.)
     pub velocity_scale: f64,
-    /// Relative pessimism `eta` of the model the robust designs are synthesised for \[1e-5\]
-    /// (see [`crate::controllers`]); certificates always use the honest model.
+    /// Relative pessimism `eta` of the model the robust designs are synthesised for \[0\]:
+    /// `S (1 + eta)`, `R0 (1 + eta)`, `r (1 - eta)`; certificates always use the honest model.
+    /// Not needed with the robust crate's `condition_margin` (the robustness row is imposed as
+    /// `<= 1 - 1e-6`, so returned responses meet Theorem 4.1's strict condition); kept for
+    /// experiments.
     pub design_margin: f64,
 }
 
@@ -250,8 +253,8 @@ impl Default for SynthesisSettings {
             feedthrough: false,
             nominal_eps_e: None,
             max_iter: 200,
-            velocity_scale: 0.1,
-            design_margin: 1e-5,
+            velocity_scale: 1.0,
+            design_margin: 0.0,
         }
     }
 }

@@ -15,14 +15,16 @@
 use serde::{Deserialize, Serialize};
 use sightline_lti::{Controller, StateSpaceController};
 use sightline_robust::synthesis::{
-    nominal_l1, nominal_lqg, robust_synthesis, ErrorModel, RobustObjective,
+    nominal_l1, nominal_lqg, robust_synthesis, ErrorModel, RobustObjective, SearchPoint,
 };
 use sightline_robust::Certificate;
 use sightline_sls::{FirResponse, SynthesisStatus};
 
 use crate::config::SyntheticConfig;
 use crate::error::SimError;
-use crate::error_model::{robust_problem, ErrorModelStage};
+use crate::error_model::{
+    position_certificate, robust_problem, tracked_phi_xe_l1, ErrorModelStage,
+};
 use crate::fir::{ChannelStructure, FastFirController};
 
 /// The four designs, in report order.
@@ -122,8 +124,19 @@ pub struct DesignRecord {
     pub gamma_min: Option<f64>,
     /// Theorem 4.1 for the response.
     pub certificate: Option<Certificate>,
-    /// `||Phi_xe||_L1`.
+    /// `||[I 0] Phi_xe||_L1`, the position rows (the norm the robust program constrains and the
+    /// certificate uses).
     pub phi_xe_l1: Option<f64>,
+    /// The full `||Phi_xe||_L1`, velocity rows included (for comparison).
+    #[serde(default)]
+    pub phi_xe_full_l1: Option<f64>,
+    /// Every evaluation of the `gamma` search (robust designs): `gamma`, objective, status,
+    /// interior-point iterations, solver attempts, seconds.
+    #[serde(default)]
+    pub search: Vec<SearchPoint>,
+    /// Conic solves of the robust synthesis (search, `gamma_min`, polish, diagnosis).
+    #[serde(default)]
+    pub solves: Option<usize>,
     /// `eps_e` assumed (nominal designs).
     pub eps_e: Option<f64>,
     /// Channel structure of the fast FIR step (FIR designs).
@@ -161,19 +174,23 @@ pub fn design(
     let problem = robust_problem(cfg, em.model, &em.task, objective)?;
     match kind {
         ControllerKind::RobustL1 | ControllerKind::RobustLqg => {
-            // Design with a slightly pessimistic model so that the solution, which sits on the
-            // robustness row up to the solver's tolerance, still satisfies it strictly for the
-            // honest model; the certificate below uses the honest model.
+            // The robust program imposes its robustness row with a margin
+            // (`SearchSettings::condition_margin`), so the honest model is used by default;
+            // `design_margin > 0` optionally designs for a pessimistic model. The certificate
+            // always uses the honest model and the position rows of `Phi_xe`.
             let eta = cfg.synthesis.design_margin;
-            let tight = ErrorModel {
-                slope: em.model.slope * (1.0 + eta),
-                r0: em.model.r0 * (1.0 + eta),
-                radius: em.model.radius * (1.0 - eta),
+            let mut s = if eta > 0.0 {
+                let tight = ErrorModel {
+                    slope: em.model.slope * (1.0 + eta),
+                    r0: em.model.r0 * (1.0 + eta),
+                    radius: em.model.radius * (1.0 - eta),
+                };
+                robust_synthesis(&robust_problem(cfg, tight, &em.task, objective)?)?
+            } else {
+                robust_synthesis(&problem)?
             };
-            let design_problem = robust_problem(cfg, tight, &em.task, objective)?;
-            let mut s = robust_synthesis(&design_problem)?;
             if let Some(r) = &s.response {
-                s.certificate = Some(problem.certificate(r)?);
+                s.certificate = Some(position_certificate(&problem, r)?);
             }
             let (controller, structure) = match &s.response {
                 Some(r) => {
@@ -190,7 +207,10 @@ pub fn design(
                     objective: s.objective,
                     gamma_searched: s.gamma,
                     gamma_min: s.gamma_min,
-                    phi_xe_l1: s.norms.map(|n| n.phi_xe_l1),
+                    phi_xe_l1: s.response.as_ref().map(|r| tracked_phi_xe_l1(&problem, r)),
+                    phi_xe_full_l1: s.norms.map(|n| n.phi_xe_l1),
+                    search: s.search,
+                    solves: Some(s.solves),
                     certificate: s.certificate,
                     eps_e: None,
                     structure,
@@ -212,8 +232,11 @@ pub fn design(
                     objective: Some(d.objective),
                     gamma_searched: None,
                     gamma_min: None,
-                    phi_xe_l1: Some(d.response.phi_xe_l1()),
-                    certificate: Some(d.certificate),
+                    phi_xe_l1: Some(tracked_phi_xe_l1(&problem, &d.response)),
+                    phi_xe_full_l1: Some(d.response.phi_xe_l1()),
+                    search: Vec::new(),
+                    solves: None,
+                    certificate: Some(position_certificate(&problem, &d.response)?),
                     eps_e: Some(eps_e),
                     structure: Some(st),
                     diagnosis: None,
@@ -237,8 +260,11 @@ pub fn design(
                     objective: Some(d.objective),
                     gamma_searched: None,
                     gamma_min: None,
-                    phi_xe_l1: Some(d.response.phi_xe_l1()),
-                    certificate: Some(d.certificate),
+                    phi_xe_l1: Some(tracked_phi_xe_l1(&problem, &d.response)),
+                    phi_xe_full_l1: Some(d.response.phi_xe_l1()),
+                    search: Vec::new(),
+                    solves: None,
+                    certificate: Some(position_certificate(&problem, &d.response)?),
                     eps_e: Some(eps_e),
                     structure: None,
                     diagnosis: (d.regularization > 0.0).then(|| {

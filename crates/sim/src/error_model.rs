@@ -32,11 +32,12 @@ use sightline_robust::synthesis::{
     ErrorModel, RobustObjective, RobustProblem, SearchSettings, WaypointTask,
 };
 use sightline_robust::{
-    bin_profile, estimate_slope, ErrorDataset, ErrorOracle, Norm, ProfileBin, ProfilePoint,
-    SafeSet, SamplingScheme, SlopeEstimate,
+    bin_profile, certify, estimate_slope, Certificate, CertificateInputs, ErrorDataset,
+    ErrorOracle, NominalCloseness, Norm, ProfileBin, ProfilePoint, SafeSet, SamplingScheme,
+    SlopeEstimate,
 };
 use sightline_sls::problem::Block;
-use sightline_sls::{minimize_ratio, SolverSettings, SynthesisStatus};
+use sightline_sls::{minimize_ratio, norms, FirResponse, SolverSettings, SynthesisStatus};
 use sightline_vision::{BlurryCircleCamera, CircleReference, LinearMap};
 
 use crate::config::SyntheticConfig;
@@ -241,12 +242,56 @@ pub fn solver_settings(cfg: &SyntheticConfig) -> SolverSettings {
     }
 }
 
-/// `gamma_min` of the robust program: `min (c Delta_ref ||T|| + c r_ref + R0) / (1 - S ||Phi_xe||)`
-/// subject to the robustness row (`c = max(1, S)`), exactly as in `robust_synthesis`.
-pub fn gamma_min(problem: &RobustProblem) -> Result<(SynthesisStatus, Option<f64>), SimError> {
+/// `[I 0] Phi_xe` with `[I 0]` the problem's tracking selection (the positions): the block the
+/// robust program constrains (`sightline_robust::synthesis`, module docs).
+pub fn tracked_phi_xe_block(problem: &RobustProblem) -> Block {
     let sys = &problem.system;
     let (n, m, p) = (sys.n(), sys.m(), sys.p());
-    let xe = Block::phi_xe(n, m, p);
+    let sel = problem.selection();
+    let mut left = Mat::zeros(sel.nrows(), n + m);
+    left.view_mut((0, 0), (sel.nrows(), n)).copy_from(&sel);
+    let mut right = Mat::zeros(n + p, p);
+    right.view_mut((n, 0), (p, p)).fill_with_identity();
+    Block::new("phi_xe", left, right)
+}
+
+/// `||[I 0] Phi_xe||_L1`: the position rows of the perception-error response, the norm
+/// Theorem 4.1 needs when the error depends on the positions only.
+pub fn tracked_phi_xe_l1(problem: &RobustProblem, r: &FirResponse) -> f64 {
+    let sel = problem.selection();
+    let taps: Vec<Mat> = r.phi_xe.iter().map(|f| &sel * f).collect();
+    norms::l1(&taps)
+}
+
+/// Theorem 4.1 for a response with every distance on the positions: `||[I 0] Phi_xe||_L1` and
+/// `||[I 0] Phi_xw H||_L1` (Prop. 4.3), the norms the robust program constrains.
+/// ([`RobustProblem::certificate`] uses the full `||Phi_xe||_L1`, velocity rows included, which
+/// is valid but pays for rows the error does not depend on.)
+pub fn position_certificate(
+    problem: &RobustProblem,
+    r: &FirResponse,
+) -> Result<Certificate, SimError> {
+    let nr = problem.norms(r);
+    Ok(certify(&CertificateInputs {
+        slope: problem.model.slope,
+        r0: problem.model.r0,
+        radius: problem.model.radius,
+        phi_xe_l1: tracked_phi_xe_l1(problem, r),
+        closeness: NominalCloseness::Tracking {
+            delta_ref: problem.task.delta_ref,
+            r_ref: problem.task.r_ref,
+            phi_xw_h_tracking_l1: nr.phi_xw_h_tracking_l1,
+        },
+    })?)
+}
+
+/// `gamma_min` of the robust program:
+/// `min (c Delta_ref ||T|| + c r_ref + R0) / (1 - S ||[I 0] Phi_xe||)` subject to the robustness
+/// row (`c = max(1, S)`), exactly as in `robust_synthesis`.
+pub fn gamma_min(problem: &RobustProblem) -> Result<(SynthesisStatus, Option<f64>), SimError> {
+    let sys = &problem.system;
+    let (m, p) = (sys.m(), sys.p());
+    let xe = tracked_phi_xe_block(problem);
     let trk = Block::phi_xw_h(&problem.selection(), sys.h(), m, p);
     let c = problem.closeness_coefficient();
     let numerator = [(c * problem.task.delta_ref, trk)];
