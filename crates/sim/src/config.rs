@@ -244,6 +244,21 @@ pub struct SynthesisSettings {
     /// `<= 1 - 1e-6`, so returned responses meet Theorem 4.1's strict condition); kept for
     /// experiments.
     pub design_margin: f64,
+    /// The `gamma` search stops when its bracket in `log10(gamma/gamma_min - 1)` is narrower than
+    /// this \[1e-2\] (`SearchSettings::log_width`; the robust crate's default, 1e-4, costs about
+    /// 30 solves when the optimum is a kink).
+    pub search_log_width: f64,
+    /// ... or when the objective varies by less than this (relative) over the bracket \[1e-4\]
+    /// (`SearchSettings::objective_flatness`). The chosen `gamma` only sets the design; the
+    /// certificate is computed from the response, so a looser search costs objective value
+    /// (at most about this, relative), never validity.
+    pub search_flatness: f64,
+    /// Use iterative refinement of the KKT solves from the first attempt of every conic solve
+    /// (`SolverSettings::iterative_refinement`) \[true\]. Without it, at the search's tolerance
+    /// (`1e-10`) most robust solves of the default run end `AlmostSolved` after ~100 iterations
+    /// and are repeated with refinement anyway (default run: 33 attempts for 19 robust L1
+    /// solves, 9.4 s; with it: one attempt each, ~50 iterations, 4.7 s).
+    pub iterative_refinement: bool,
 }
 
 impl Default for SynthesisSettings {
@@ -255,6 +270,9 @@ impl Default for SynthesisSettings {
             max_iter: 200,
             velocity_scale: 1.0,
             design_margin: 0.0,
+            search_log_width: 1e-2,
+            search_flatness: 1e-4,
+            iterative_refinement: true,
         }
     }
 }
@@ -533,6 +551,20 @@ impl SyntheticConfig {
                 "synthesis.design_margin",
                 s.design_margin,
                 "a number in [0, 0.1)",
+            ));
+        }
+        if !(s.search_log_width.is_finite() && s.search_log_width > 0.0) {
+            return Err(invalid(
+                "synthesis.search_log_width",
+                s.search_log_width,
+                "a finite width > 0 (decades), for example 1e-2",
+            ));
+        }
+        if !(s.search_flatness.is_finite() && s.search_flatness >= 0.0) {
+            return Err(invalid(
+                "synthesis.search_flatness",
+                s.search_flatness,
+                "a finite relative variation >= 0, for example 1e-4",
             ));
         }
         if s.max_iter == 0 {

@@ -23,7 +23,7 @@ use sightline_sls::{FirResponse, SynthesisStatus};
 use crate::config::SyntheticConfig;
 use crate::error::SimError;
 use crate::error_model::{
-    position_certificate, robust_problem, tracked_phi_xe_l1, ErrorModelStage,
+    gamma_cap, position_certificate, robust_problem, tracked_phi_xe_l1, ErrorModelStage,
 };
 use crate::fir::{ChannelStructure, FastFirController};
 
@@ -179,16 +179,20 @@ pub fn design(
             // `design_margin > 0` optionally designs for a pessimistic model. The certificate
             // always uses the honest model and the position rows of `Phi_xe`.
             let eta = cfg.synthesis.design_margin;
-            let mut s = if eta > 0.0 {
-                let tight = ErrorModel {
+            let model = if eta > 0.0 {
+                ErrorModel {
                     slope: em.model.slope * (1.0 + eta),
                     r0: em.model.r0 * (1.0 + eta),
                     radius: em.model.radius * (1.0 - eta),
-                };
-                robust_synthesis(&robust_problem(cfg, tight, &em.task, objective)?)?
+                }
             } else {
-                robust_synthesis(&problem)?
+                em.model
             };
+            let mut design_problem = robust_problem(cfg, model, &em.task, objective)?;
+            // The optimum lies below gamma_cap (see there); the small factor keeps the cap
+            // strictly above gamma_min.
+            design_problem.search.gamma_max = gamma_cap(model, &em.task).map(|g| g * (1.0 + 1e-3));
+            let mut s = robust_synthesis(&design_problem)?;
             if let Some(r) = &s.response {
                 s.certificate = Some(position_certificate(&problem, r)?);
             }
