@@ -583,4 +583,40 @@ mod tests {
         .is_none());
         assert!(gamma_cap(model, &task(0.0, 0.01)).is_none());
     }
+
+    /// The program on the position rows does not depend on the velocity scale `s` (config docs):
+    /// `gamma_min` (the exact LP of the robustness and `gamma` rows) and the nominal L1 optimum
+    /// agree for `s = 1` and `s = 0.1`, while the full `||Phi_xe||_L1` of the `s = 0.1` program
+    /// would differ (velocity rows count `s`-fold). Tolerance `1e-6` relative: solver tolerance
+    /// `1e-9` on problems with values of order 1-10, with headroom for the different scaling.
+    #[test]
+    fn the_position_row_program_does_not_depend_on_the_velocity_scale() {
+        let model = ErrorModel {
+            slope: 0.13,
+            r0: 1.6e-5,
+            radius: 0.3,
+        };
+        let t = task(0.0652, 0.0314);
+        let solve = |s: f64| {
+            let mut cfg = SyntheticConfig::default();
+            cfg.synthesis.horizon = 60;
+            cfg.synthesis.velocity_scale = s;
+            let p = robust_problem(&cfg, model, &t, RobustObjective::L1).unwrap();
+            let (status, gm) = gamma_min(&p).unwrap();
+            assert_eq!(status, SynthesisStatus::Optimal, "s = {s}");
+            let nominal = sightline_robust::synthesis::nominal_l1(&p, 1e-3).unwrap();
+            (gm.unwrap(), nominal.objective)
+        };
+        let (g1, n1) = solve(1.0);
+        let (g2, n2) = solve(0.1);
+        assert!((g1 - g2).abs() <= 1e-6 * g1, "gamma_min {g1} vs {g2}");
+        assert!((n1 - n2).abs() <= 1e-6 * n1, "nominal L1 {n1} vs {n2}");
+        // gamma_min lies between the gamma row's constant (`r_ref + R0`, all norms zero) and
+        // gamma_cap (where the gamma row is implied by the robustness row).
+        let cap = gamma_cap(model, &t).unwrap();
+        assert!(
+            g1 >= t.r_ref + model.r0 && g1 <= cap,
+            "gamma_min {g1}, cap {cap}"
+        );
+    }
 }
