@@ -331,8 +331,9 @@ impl RobustProblem {
             .iter()
             .map(|f| &sel * f * self.system.h())
             .collect();
+        let xe: Vec<Mat> = r.phi_xe.iter().map(|f| &sel * f).collect();
         RobustNorms {
-            phi_xe_l1: r.phi_xe_l1(),
+            phi_xe_l1: norms::l1(&xe),
             phi_xw_h_tracking_l1: norms::l1(&trk),
         }
     }
@@ -357,7 +358,7 @@ impl RobustProblem {
 /// Norms used by the certificate.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RobustNorms {
-    /// `||Phi_xe||_L1`.
+    /// `||[I 0] Phi_xe||_L1` (the tracked rows; all rows by default).
     pub phi_xe_l1: f64,
     /// `||[I 0] Phi_xw H||_L1`.
     pub phi_xw_h_tracking_l1: f64,

@@ -225,3 +225,30 @@ fn nominal_designs_solve_and_are_stable() {
     );
     assert!(nominal_lqg(&p, 0.0).is_err());
 }
+
+#[test]
+fn tracking_selection_applies_to_phi_xe_in_rows_and_certificate() {
+    // Tracking only the positions: the program, the norms and the certificate use the position
+    // rows of Phi_xe, which can only be smaller than all rows.
+    let mut p = problem(50, false, RobustObjective::L1);
+    p.task.tracking_states = Some(vec![0, 2]);
+    let r = robust_synthesis(&p).unwrap();
+    assert_eq!(r.status, SynthesisStatus::Optimal);
+    let resp = r.response.as_ref().unwrap();
+    let sel = p.selection();
+    let rows: Vec<Mat> = resp.phi_xe.iter().map(|f| &sel * f).collect();
+    let pos = sightline_sls::norms::l1(&rows);
+    let norms = r.norms.unwrap();
+    assert!((norms.phi_xe_l1 - pos).abs() <= 1e-12 * pos.max(1.0));
+    assert!(pos <= resp.phi_xe_l1());
+    let cert = r.certificate.unwrap();
+    assert_eq!(cert.inputs.phi_xe_l1, norms.phi_xe_l1);
+    assert!(
+        matches!(cert.verdict, Verdict::Certified { .. }),
+        "{:?}",
+        cert.verdict
+    );
+    // The selected program is less constrained: gamma_min cannot grow.
+    let all = robust_synthesis(&problem(50, false, RobustObjective::L1)).unwrap();
+    assert!(r.gamma_min.unwrap() <= all.gamma_min.unwrap() * (1.0 + 1e-7));
+}
