@@ -56,18 +56,19 @@ pub fn write_error_profile(
     }
     lines.push(
         LineSeries::new(
-            format!(
-                "R0 + S d (R0 = {:.3}, S = {:.3}, d <= r = {:.3})",
-                m.r0, m.slope, m.radius
-            ),
+            "Lemma 3.1 bound R0 + S d, d <= r".to_string(),
             vec![0.0, m.radius],
             vec![m.r0, m.r0 + m.slope * m.radius],
         )
         .dashed(),
     );
+    let title = format!(
+        "Perception error profile (R0 = {:.1e}, S = {:.3}, r = {:.2})",
+        m.r0, m.slope, m.radius
+    );
     let f = scatter_plot(
         out.join("error_profile"),
-        "Perception error profile (linear map, synthetic images)",
+        &title,
         DIST_LABEL,
         ERR_LABEL,
         &scatter,
