@@ -1,0 +1,150 @@
+//! `sightline reproduce synthetic` through the real binary: configs, refusal, bad values.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn bin() -> &'static str {
+    env!("CARGO_BIN_EXE_sightline")
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+#[test]
+fn example_experiment_configs_parse_and_print() {
+    let dir = root().join("examples/reproduce");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        n += 1;
+        let out = Command::new(bin())
+            .args(["reproduce", "synthetic", "--print-config", "--config"])
+            .arg(&path)
+            .output()
+            .unwrap();
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}: {}",
+            path.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8(out.stdout).unwrap();
+        let value: toml::Value = toml::from_str(&text).unwrap();
+        assert!(value.get("rollouts").is_some());
+    }
+    assert!(
+        n >= 2,
+        "expected the experiment configs in {}",
+        dir.display()
+    );
+}
+
+#[test]
+fn small_run_writes_results_and_refuses_to_overwrite() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out_dir = tmp.path().join("run");
+    // A small run: few rollouts, short horizon of the rollouts.
+    let cfg_text = String::from_utf8(
+        Command::new(bin())
+            .args(["reproduce", "synthetic", "--print-config"])
+            .output()
+            .unwrap()
+            .stdout,
+    )
+    .unwrap();
+    let mut value: toml::Value = toml::from_str(&cfg_text).unwrap();
+    value["rollouts"]["count"] = toml::Value::Integer(4);
+    value["rollouts"]["steps"] = toml::Value::Integer(60);
+    let cfg = tmp.path().join("small.toml");
+    std::fs::write(&cfg, toml::to_string(&value).unwrap()).unwrap();
+    let run = |extra: &[&str]| {
+        Command::new(bin())
+            .args(["reproduce", "synthetic", "--out"])
+            .arg(&out_dir)
+            .arg("--config")
+            .arg(&cfg)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let first = run(&[]);
+    assert_eq!(
+        first.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    for f in [
+        "manifest.json",
+        "summary.md",
+        "summary.json",
+        "error_profile.png",
+        "error_profile.svg",
+        "tracking_error.png",
+        "tracking_error.svg",
+        "tracking_error.csv",
+    ] {
+        let p = out_dir.join(f);
+        assert!(
+            p.metadata().map(|m| m.len() > 0).unwrap_or(false),
+            "missing {f}"
+        );
+    }
+    // No temporary files are left behind.
+    for e in std::fs::read_dir(&out_dir).unwrap() {
+        let name = e.unwrap().file_name().to_string_lossy().into_owned();
+        assert!(!name.contains(".tmp"), "left over: {name}");
+    }
+    let again = run(&[]);
+    assert_eq!(again.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+    let forced = run(&["--force"]);
+    assert_eq!(
+        forced.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&forced.stderr)
+    );
+}
+
+#[test]
+fn invalid_experiment_values_are_refused_before_any_work() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out_dir = tmp.path().join("never");
+    let out = Command::new(bin())
+        .args(["reproduce", "synthetic", "--rollouts", "0", "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("rollouts"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        !out_dir.exists(),
+        "no output directory may be created for invalid input"
+    );
+    let cfg = tmp.path().join("bad.toml");
+    std::fs::write(&cfg, "[camera]\nwidth = 0\n").unwrap();
+    let out = Command::new(bin())
+        .args(["reproduce", "synthetic", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("width"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!out_dir.exists());
+}
