@@ -301,8 +301,9 @@ fn solve_program(
     Ok(raw)
 }
 
-/// Solve with structure exploitation: `blocks` lists every block the program uses (in the
-/// program's own numbering they are `norms` plus the H2 block, if any).
+/// Solve with structure exploitation (see the `structure` module): identical independent
+/// subsystems are solved once; independent different ones without their cross entries. The
+/// blocks the program uses are its `norms` plus the H2 block, if any.
 fn solve_structured(
     sys: &StateSpace,
     horizon: usize,
@@ -331,10 +332,6 @@ fn solve_structured(
                 raw.diagnostics.solver_objective *= red.copies() as f64;
             }
             return Ok(raw);
-        }
-        let mut all: Vec<&Block> = prog.norms.iter().collect();
-        if let ProgramObjective::H2Squared(b) = &prog.objective {
-            all.push(b);
         }
         if let Some(mask) = structure::component_mask(sys, &all) {
             let mut sparse = prog.clone();
