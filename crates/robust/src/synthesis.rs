@@ -34,7 +34,9 @@
 //! solved exactly as one LP ([`sightline_sls::minimize_ratio`]). Above it the feasible set grows
 //! with `gamma` while the objective's `e`-columns grow linearly, so `f` falls steeply just above
 //! `gamma_min` and then rises. The search works in `u = log10(gamma/gamma_min - 1)`: a coarse grid
-//! (`u = -3, -2.2, ..., 1`, extended downwards or upwards while its best point is at an end), then refinement around the best point: each round evaluates the
+//! (`u = -3, -2.2, ..., 1`, limited to `gamma <= gamma_cap = c r + R0`, above which the `gamma`
+//! row is implied by the robustness row, and extended downwards while its best point is the
+//! lowest one), then refinement around the best point: each round evaluates the
 //! vertex of the parabola through the best point and its neighbours and the midpoint of the
 //! wider side (two solves, in parallel), until the bracket or the objective's variation over it
 //! is below tolerance. Every evaluated `(gamma, objective)` is returned.
@@ -270,6 +272,19 @@ impl RobustProblem {
             &(self.system.h() * self.task.delta_ref),
             &(Mat::identity(p, p) * gamma),
         )
+    }
+
+    /// `gamma_cap = c r + R0`: for `gamma >= gamma_cap` the `gamma` row is implied by the
+    /// robustness row, so the search never needs to look higher.
+    ///
+    /// With `X = ||[I 0] Phi_xe||`, `T = ||[I 0] Phi_xw H||`, the robustness row gives
+    /// `Delta_ref T + r_ref <= r (1 - S X) - R0 X`, hence
+    /// `c (Delta_ref T + r_ref) + R0 <= c r (1 - S X) + R0 (1 - c X)
+    /// <= (c r + R0)(1 - S X)` because `c >= S` and `1 - S X > 0`: the `gamma` row holds at
+    /// every `gamma >= c r + R0`. Above it the feasible set is constant while the objective is
+    /// nondecreasing in `gamma`.
+    pub fn gamma_cap(&self) -> f64 {
+        self.closeness_coefficient() * self.model.radius + self.model.r0
     }
 
     /// `c = max(1, S)`, the coefficient of the nominal closeness in the `gamma` row.
@@ -524,11 +539,17 @@ pub fn robust_synthesis(problem: &RobustProblem) -> Result<RobustSynthesis, Robu
         }
     }
 
-    // 2. Search in u = log10(gamma/gamma_min - 1).
-    let u_max = problem
-        .search
-        .gamma_max
-        .map(|g| (g / gamma_min - 1.0).log10());
+    // 2. Search in u = log10(gamma/gamma_min - 1), on [gamma_min, min(gamma_cap, gamma_max)]:
+    // above gamma_cap the gamma row is implied by the robustness row, the feasible set stops
+    // growing and the objective can only grow (see `RobustProblem::gamma_cap`).
+    let cap = problem.gamma_cap();
+    let g_hi = problem.search.gamma_max.map_or(cap, |g| g.min(cap));
+    let capped = g_hi == cap;
+    let u_max = Some(if g_hi > gamma_min * (1.0 + 1e-6) {
+        (g_hi / gamma_min - 1.0).log10()
+    } else {
+        -6.0
+    });
     let gamma_of = |u: f64| gamma_min * (1.0 + 10f64.powf(u));
     let mut evals: Vec<(f64, Eval)> = Vec::new();
     let run_batch = |us: &[f64]| -> Result<Vec<Eval>, RobustError> {
@@ -554,20 +575,13 @@ pub fn robust_synthesis(problem: &RobustProblem) -> Result<RobustSynthesis, Robu
         let res = run_batch(pair)?;
         evals.extend(pair.iter().copied().zip(res));
     }
-    // Extend downwards while the best point is the lowest one, and upwards (without gamma_max)
-    // while it is the highest one.
+    // Extend downwards while the best point is the lowest one (the range is capped above).
     while evals.len() + 2 <= problem.search.max_evaluations {
         let (ibest, _) = best(&evals);
         let ub = evals[ibest].0;
         let ulo = evals.iter().map(|(u, _)| *u).fold(f64::INFINITY, f64::min);
-        let uhi = evals
-            .iter()
-            .map(|(u, _)| *u)
-            .fold(f64::NEG_INFINITY, f64::max);
         let next = if ub == ulo && ulo > -9.0 {
             [ulo - 1.0, ulo - 2.0]
-        } else if ub == uhi && u_max.is_none() && uhi < 8.0 {
-            [uhi + 1.0, uhi + 2.0]
         } else {
             break;
         };
@@ -592,6 +606,17 @@ pub fn robust_synthesis(problem: &RobustProblem) -> Result<RobustSynthesis, Robu
         let lo = pts[k.saturating_sub(1)];
         let hi = pts[(k + 1).min(pts.len() - 1)];
         if hi.0 - lo.0 < problem.search.log_width {
+            break;
+        }
+        // The best point is gamma_cap itself (the kink where the feasible set stops growing):
+        // look once just below it; if that is not better, the optimum is the cap.
+        if capped && k + 1 == pts.len() && Some(ub) == u_max {
+            let probe = (g_hi * (1.0 - 1e-3) / gamma_min - 1.0).log10();
+            if probe.is_finite() && probe > lo.0 && !pts.iter().any(|p| p.0 == probe) {
+                let res = run_batch(&[probe])?;
+                evals.extend([probe].into_iter().zip(res));
+                continue;
+            }
             break;
         }
         let spread = [lo.1, hi.1]

@@ -252,3 +252,39 @@ fn tracking_selection_applies_to_phi_xe_in_rows_and_certificate() {
     let all = robust_synthesis(&problem(50, false, RobustObjective::L1)).unwrap();
     assert!(r.gamma_min.unwrap() <= all.gamma_min.unwrap() * (1.0 + 1e-7));
 }
+
+#[test]
+fn gamma_row_is_implied_at_and_above_gamma_cap() {
+    // At gamma >= gamma_cap = c r + R0 the program without the gamma row has the same optimum,
+    // and its minimiser satisfies the gamma row: the search can stop at the cap.
+    let p = problem(50, false, RobustObjective::H2);
+    let cap = p.gamma_cap();
+    assert!((cap - (1.0 * 1.0 + 0.05)).abs() < 1e-15);
+    for gamma in [cap, 1.5 * cap] {
+        let with = synthesize(&p.at_gamma(gamma).unwrap(), &p.solver).unwrap();
+        let mut without = p.at_gamma(gamma).unwrap();
+        without.constraints.retain(|c| c.name != "gamma");
+        let without = synthesize(&without, &p.solver).unwrap();
+        assert!(with.status.is_optimal() && without.status.is_optimal());
+        let rel = (with.objective - without.objective).abs() / without.objective;
+        assert!(
+            rel < 1e-6,
+            "gamma {gamma}: {} vs {}",
+            with.objective,
+            without.objective
+        );
+        let row = p.gamma_constraint(gamma);
+        let rep =
+            sightline_sls::synthesis::evaluate_constraint(&row, without.response.as_ref().unwrap());
+        assert!(
+            rep.lhs <= rep.bound + 1e-9,
+            "gamma row violated at {gamma}: {} > {}",
+            rep.lhs,
+            rep.bound
+        );
+    }
+    // And the search result never lies above the cap.
+    let r = robust_synthesis(&p).unwrap();
+    assert!(r.gamma.unwrap() <= cap);
+    assert!(r.search.iter().all(|s| s.gamma <= cap * (1.0 + 1e-12)));
+}
