@@ -599,26 +599,8 @@ pub fn estimate_slope_from_samples(
         });
     }
     for (g, grp) in groups.iter().enumerate() {
-        let vecs =
-            std::iter::once(("x_d", &grp.x_d, n)).chain(std::iter::once(("e_d", &grp.e_d, p)));
-        for (what, v, len) in vecs {
-            if v.len() != len {
-                return Err(RobustError::SampleDimension {
-                    what,
-                    index: g,
-                    expected: len,
-                    got: v.len(),
-                });
-            }
-            if let Some(k) = v.iter().position(|a| !a.is_finite()) {
-                return Err(RobustError::NonFiniteSample {
-                    what,
-                    index: g,
-                    component: k,
-                    value: v[k],
-                });
-            }
-        }
+        check_sample("x_d", g, &grp.x_d, n)?;
+        check_sample("e_d", g, &grp.e_d, p)?;
         if grp.states.len() != grp.errors.len() {
             return Err(RobustError::DimensionMismatch {
                 what: "errors of a sample group (one per state)",
@@ -627,27 +609,8 @@ pub fn estimate_slope_from_samples(
             });
         }
         for (x, e) in grp.states.iter().zip(&grp.errors) {
-            for (what, v, len) in [
-                ("sample state x_i of group", x, n),
-                ("sample error e_i of group", e, p),
-            ] {
-                if v.len() != len {
-                    return Err(RobustError::SampleDimension {
-                        what,
-                        index: g,
-                        expected: len,
-                        got: v.len(),
-                    });
-                }
-                if let Some(k) = v.iter().position(|a| !a.is_finite()) {
-                    return Err(RobustError::NonFiniteSample {
-                        what,
-                        index: g,
-                        component: k,
-                        value: v[k],
-                    });
-                }
-            }
+            check_sample("sample state x_i of group", g, x, n)?;
+            check_sample("sample error e_i of group", g, e, p)?;
         }
     }
     let accs: Vec<Acc> = groups
@@ -661,6 +624,32 @@ pub fn estimate_slope_from_samples(
         })
         .collect();
     Ok(summarize(accs, r, norm, SchemeRecord::Given, None))
+}
+
+/// A sample vector of group `index` must have length `len` and finite entries.
+fn check_sample(
+    what: &'static str,
+    index: usize,
+    v: &[f64],
+    len: usize,
+) -> Result<(), RobustError> {
+    if v.len() != len {
+        return Err(RobustError::SampleDimension {
+            what,
+            index,
+            expected: len,
+            got: v.len(),
+        });
+    }
+    if let Some(k) = v.iter().position(|a| !a.is_finite()) {
+        return Err(RobustError::NonFiniteSample {
+            what,
+            index,
+            component: k,
+            value: v[k],
+        });
+    }
+    Ok(())
 }
 
 #[cfg(test)]

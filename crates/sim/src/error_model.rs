@@ -32,12 +32,11 @@ use sightline_robust::synthesis::{
     ErrorModel, RobustObjective, RobustProblem, SearchSettings, WaypointTask,
 };
 use sightline_robust::{
-    bin_profile, certify, estimate_slope, Certificate, CertificateInputs, ErrorDataset,
-    ErrorOracle, NominalCloseness, Norm, ProfileBin, ProfilePoint, SafeSet, SamplingScheme,
-    SlopeEstimate,
+    bin_profile, estimate_slope, Certificate, ErrorDataset, ErrorOracle, Norm, ProfileBin,
+    ProfilePoint, SafeSet, SamplingScheme, SlopeEstimate,
 };
 use sightline_sls::problem::Block;
-use sightline_sls::{minimize_ratio, norms, FirResponse, SolverSettings, SynthesisStatus};
+use sightline_sls::{minimize_ratio, FirResponse, SolverSettings, SynthesisStatus};
 use sightline_vision::{BlurryCircleCamera, CircleReference, LinearMap};
 
 use crate::config::SyntheticConfig;
@@ -281,31 +280,17 @@ pub fn tracked_phi_xe_block(problem: &RobustProblem) -> Block {
 /// `||[I 0] Phi_xe||_L1`: the position rows of the perception-error response, the norm
 /// Theorem 4.1 needs when the error depends on the positions only.
 pub fn tracked_phi_xe_l1(problem: &RobustProblem, r: &FirResponse) -> f64 {
-    let sel = problem.selection();
-    let taps: Vec<Mat> = r.phi_xe.iter().map(|f| &sel * f).collect();
-    norms::l1(&taps)
+    problem.norms(r).phi_xe_l1
 }
 
 /// Theorem 4.1 for a response with every distance on the positions: `||[I 0] Phi_xe||_L1` and
-/// `||[I 0] Phi_xw H||_L1` (Prop. 4.3), the norms the robust program constrains.
-/// ([`RobustProblem::certificate`] uses the full `||Phi_xe||_L1`, velocity rows included, which
-/// is valid but pays for rows the error does not depend on.)
+/// `||[I 0] Phi_xw H||_L1` (Prop. 4.3), the norms the robust program constrains
+/// ([`RobustProblem::certificate`], which selects the tracked rows).
 pub fn position_certificate(
     problem: &RobustProblem,
     r: &FirResponse,
 ) -> Result<Certificate, SimError> {
-    let nr = problem.norms(r);
-    Ok(certify(&CertificateInputs {
-        slope: problem.model.slope,
-        r0: problem.model.r0,
-        radius: problem.model.radius,
-        phi_xe_l1: tracked_phi_xe_l1(problem, r),
-        closeness: NominalCloseness::Tracking {
-            delta_ref: problem.task.delta_ref,
-            r_ref: problem.task.r_ref,
-            phi_xw_h_tracking_l1: nr.phi_xw_h_tracking_l1,
-        },
-    })?)
+    Ok(problem.certificate(r)?)
 }
 
 /// `gamma_min` of the robust program:
