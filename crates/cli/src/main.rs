@@ -41,6 +41,51 @@ enum Experiment {
         #[arg(long)]
         print_config: bool,
     },
+    /// The dashboard camera world: the vehicle driven around the street scene's loop, frames
+    /// rendered from its state, read by a perception map (Figure 3 (b), (c)).
+    Dashboard {
+        /// The perception map (overrides `map.kind` of the config): oracle.
+        #[arg(long)]
+        map: Option<String>,
+        /// Output directory (default: out/dashboard-MAP).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Number of closed-loop rollouts per controller (default from the config: 200).
+        #[arg(long)]
+        rollouts: Option<usize>,
+        /// Base seed of every random choice (default from the config).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// TOML config of the experiment (`sightline reproduce dashboard --print-config` shows
+        /// the defaults).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Overwrite an output directory that already holds results.
+        #[arg(long)]
+        force: bool,
+        /// Print the (default or given) experiment config as TOML and exit.
+        #[arg(long)]
+        print_config: bool,
+    },
+}
+
+/// Reads an experiment config (unknown keys are errors), or the defaults.
+fn load_experiment<T: serde::de::DeserializeOwned + Default>(
+    config: &Option<PathBuf>,
+) -> Result<T, CliError> {
+    match config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|source| CliError::Read {
+                path: p.display().to_string(),
+                source,
+            })?;
+            toml::from_str::<T>(&text).map_err(|e| CliError::Parse {
+                path: p.display().to_string(),
+                message: e.to_string(),
+            })
+        }
+        None => Ok(T::default()),
+    }
 }
 
 #[derive(Subcommand)]
@@ -168,7 +213,7 @@ fn save_if_ok(
     Ok(())
 }
 
-fn reproduce_summary(s: &sightline_sim::SyntheticSummary) -> String {
+fn reproduce_summary<C, D>(s: &sightline_sim::ExperimentSummary<C, D>) -> String {
     let f = |v: Option<f64>| v.map_or_else(|| "n/a".to_string(), |x| format!("{x:.4}"));
     let mut out = format!(
         "{:<14} {:>9} {:>10} {:>14} {:>12} {:>14}\n",
@@ -323,21 +368,7 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                 force,
                 print_config,
             } => {
-                let mut cfg = match &config {
-                    Some(p) => {
-                        let text = std::fs::read_to_string(p).map_err(|source| CliError::Read {
-                            path: p.display().to_string(),
-                            source,
-                        })?;
-                        toml::from_str::<sightline_sim::SyntheticConfig>(&text).map_err(|e| {
-                            CliError::Parse {
-                                path: p.display().to_string(),
-                                message: e.to_string(),
-                            }
-                        })?
-                    }
-                    None => sightline_sim::SyntheticConfig::default(),
-                };
+                let mut cfg: sightline_sim::SyntheticConfig = load_experiment(&config)?;
                 if let Some(n) = rollouts {
                     cfg.rollouts.count = n;
                 }
@@ -360,6 +391,58 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                 print!("{}", reproduce_summary(&summary));
                 println!(
                     "results written to {} (summary.md, figures, CSV data, manifest.json)",
+                    out.display()
+                );
+                Ok(if summary.certificate_violations == 0 {
+                    exit::OK
+                } else {
+                    exit::FAILURE
+                })
+            }
+            Experiment::Dashboard {
+                map,
+                out,
+                rollouts,
+                seed,
+                config,
+                force,
+                print_config,
+            } => {
+                let mut cfg: sightline_sim::dashboard::DashboardConfig = load_experiment(&config)?;
+                if let Some(m) = map {
+                    cfg.map.kind = m.parse()?;
+                }
+                if let Some(n) = rollouts {
+                    cfg.rollouts.count = n;
+                }
+                if let Some(sd) = seed {
+                    cfg.seed = sd;
+                }
+                if print_config {
+                    print!(
+                        "{}",
+                        toml::to_string(&cfg).map_err(|e| CliError::Usage(e.to_string()))?
+                    );
+                    return Ok(exit::OK);
+                }
+                let out = out.unwrap_or_else(|| {
+                    PathBuf::from(format!("out/dashboard-{}", cfg.map.kind.name()))
+                });
+                let opts = sightline_sim::RunOptions {
+                    force,
+                    progress: true,
+                    command_line: std::env::args().collect(),
+                };
+                let summary = sightline_sim::dashboard::reproduce_dashboard(&cfg, &out, &opts)?;
+                print!("{}", reproduce_summary(&summary));
+                let failures: usize = summary
+                    .controllers
+                    .iter()
+                    .map(|c| c.perception_failures)
+                    .sum();
+                println!("perception failures (steps, all controllers): {failures}");
+                println!(
+                    "results written to {} (summary.md, figures, contact_sheet.png, CSV data, manifest.json)",
                     out.display()
                 );
                 Ok(if summary.certificate_violations == 0 {

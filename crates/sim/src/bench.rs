@@ -122,21 +122,25 @@ pub fn bench_closed_loop(settings: &BenchSettings) -> Result<StepsPerSecond, Sim
     cfg.synthesis.horizon = settings.horizon;
     cfg.validate()?;
     let data = train_perception(&cfg)?;
-    let states: Vec<Vec<f64>> = data.training_positions.iter().map(|p| p.to_vec()).collect();
+    let states: Vec<Vec<f64>> = data
+        .training_positions()
+        .iter()
+        .map(|p| p.to_vec())
+        .collect();
     let errs: Vec<Vec<f64>> = data.training_errors.iter().map(|e| e.to_vec()).collect();
     let ds = ErrorDataset::new(&states, &errs, Norm::Inf)?;
     let r0 = ds.r0();
-    let task = task_bounds(&cfg, &ds)?;
+    let circle = cfg.reference.to_circle();
+    let task = task_bounds(&circle, &cfg.rollouts, &ds)?;
     let model = ErrorModel {
         slope: 0.0,
         r0,
         radius: 1.0,
     };
-    let problem = robust_problem(&cfg, model, &task, RobustObjective::L1)?;
+    let problem = robust_problem(&cfg.design_settings(), model, &task, RobustObjective::L1)?;
     let design = nominal_l1(&problem, r0.max(1e-6))?;
     let fast = FastFirController::new(&design.response)?;
     let ctrl = LoopController::Fir(Box::new(fast.clone()));
-    let circle = cfg.reference.to_circle();
     let dt = cfg.training.dt;
 
     let pool = {
@@ -155,8 +159,8 @@ pub fn bench_closed_loop(settings: &BenchSettings) -> Result<StepsPerSecond, Sim
         (0..settings.rollouts)
             .into_par_iter()
             .map(|_| {
-                let mut p =
-                    Perceiver::new(&data.camera, &data.map)?.with_separable(&data.separable);
+                let mut p = Perceiver::new(&data.camera, &data.map.linear)?
+                    .with_separable(&data.map.separable);
                 let mut c = ctrl.clone();
                 bare_rollout(&mut p, &mut c, &circle, dt, settings.steps)
             })
@@ -182,10 +186,10 @@ pub fn bench_closed_loop(settings: &BenchSettings) -> Result<StepsPerSecond, Sim
         Ok(n1 as f64 / t.elapsed().as_secs_f64())
     };
     let perception_per_second = time_perception(
-        &mut Perceiver::new(&data.camera, &data.map)?.with_separable(&data.separable),
+        &mut Perceiver::new(&data.camera, &data.map.linear)?.with_separable(&data.map.separable),
     )?;
     let predict_separable_per_second =
-        time_perception(&mut Perceiver::new(&data.camera, &data.map)?)?;
+        time_perception(&mut Perceiver::new(&data.camera, &data.map.linear)?)?;
     let time_ctrl = |c: &mut dyn Controller| {
         let mut u = [0.0; 2];
         let t = Instant::now();

@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 use sightline_vision::{CameraConfig, CircleReference, FieldOfView};
 
 use crate::error::{invalid, SimError};
+use crate::pipeline::FailurePolicy;
 
 /// The whole experiment of Section 5 (synthetic images), stage by stage.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -277,6 +278,16 @@ impl Default for SynthesisSettings {
     }
 }
 
+/// What the synthesis stage needs from an experiment's configuration: the plant's time step and
+/// the synthesis settings (every experiment of Section 5 designs on the same waypoint plant).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DesignSettings {
+    /// Time step `dt` of the double integrator.
+    pub dt: f64,
+    /// The synthesis settings.
+    pub synthesis: SynthesisSettings,
+}
+
 /// Closed-loop rollouts.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -297,6 +308,10 @@ pub struct RolloutSettings {
     /// Stop a rollout when its position leaves the field of view [false: keep going, the image
     /// is then the (mostly black) image of the true position and the step is flagged].
     pub stop_on_left_view: bool,
+    /// What the loop does when the perception map fails on a frame \[hold_last: feed the last
+    /// estimate again; `stop`: end the rollout\]. Every failure is counted in the results. The
+    /// synthetic linear map never fails.
+    pub failure_policy: FailurePolicy,
 }
 
 impl Default for RolloutSettings {
@@ -308,6 +323,7 @@ impl Default for RolloutSettings {
             reference_offset: 0.02,
             reference_noise: 0.0,
             stop_on_left_view: false,
+            failure_policy: FailurePolicy::HoldLast,
         }
     }
 }
@@ -369,6 +385,12 @@ fn mix(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// A seed derived from `base` for a purpose `tag` (`mix(base ^ mix(tag))`, as
+/// [`Seeds::derive`]; tags 1-6 are taken by [`Seeds`]).
+pub fn derived_seed(base: u64, tag: u64) -> u64 {
+    mix(base ^ mix(tag))
+}
+
 /// Largest number of recorded rollout steps (count x steps x 4 controllers).
 pub const MAX_RECORDED_STEPS: u128 = 50_000_000;
 
@@ -417,7 +439,22 @@ impl SyntheticConfig {
 
     /// The derived seeds: `mix(seed ^ mix(tag))` with a fixed tag per purpose.
     pub fn seeds(&self) -> Seeds {
-        let d = |tag: u64| mix(self.seed ^ mix(tag));
+        Seeds::derive(self.seed)
+    }
+
+    /// What the synthesis stage needs.
+    pub fn design_settings(&self) -> DesignSettings {
+        DesignSettings {
+            dt: self.training.dt,
+            synthesis: self.synthesis.clone(),
+        }
+    }
+}
+
+impl Seeds {
+    /// The seeds derived from a base seed: `mix(seed ^ mix(tag))` with a fixed tag per purpose.
+    pub fn derive(seed: u64) -> Seeds {
+        let d = |tag: u64| mix(seed ^ mix(tag));
         Seeds {
             training: d(1),
             validation: d(2),
@@ -427,7 +464,9 @@ impl SyntheticConfig {
             rollouts: d(6),
         }
     }
+}
 
+impl SyntheticConfig {
     /// Checks every field before any work starts; the error names the field, its value and what
     /// would fix it.
     pub fn validate(&self) -> Result<(), SimError> {

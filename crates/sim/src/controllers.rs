@@ -20,7 +20,7 @@ use sightline_robust::synthesis::{
 use sightline_robust::Certificate;
 use sightline_sls::{FirResponse, SynthesisStatus};
 
-use crate::config::SyntheticConfig;
+use crate::config::DesignSettings;
 use crate::error::SimError;
 use crate::error_model::{
     gamma_cap, position_certificate, robust_problem, tracked_phi_xe_l1, ErrorModelStage,
@@ -162,7 +162,7 @@ fn fir(resp: &FirResponse) -> Result<(LoopController, ChannelStructure), SimErro
 
 /// Designs one controller.
 pub fn design(
-    cfg: &SyntheticConfig,
+    cfg: &DesignSettings,
     em: &ErrorModelStage,
     kind: ControllerKind,
     eps_e: f64,
@@ -289,7 +289,7 @@ pub fn design(
 /// Designs all four (in [`ControllerKind::ALL`] order, in parallel on the current rayon pool;
 /// each synthesis is itself thread-count independent); `progress` is called after each.
 pub fn design_all(
-    cfg: &SyntheticConfig,
+    cfg: &DesignSettings,
     em: &ErrorModelStage,
     progress: &(dyn Fn(ControllerKind) + Sync),
 ) -> Result<Vec<Design>, SimError> {

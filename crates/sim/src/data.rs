@@ -16,26 +16,20 @@ use sightline_vision::{
 
 use crate::config::SyntheticConfig;
 use crate::error::SimError;
+use crate::perception::RidgePixelMap;
+use crate::pipeline::Trained;
 
-/// Result of stage 1.
+/// Result of stage 1 of the synthetic experiment: the blurry-circle camera, the ridge map (with
+/// its fused separable form, the loop's perception step for noiseless images), the training
+/// states (all of them, in order) with the errors of their rendered images, the hold-out states
+/// and errors, and [`SyntheticData`].
+pub type TrainedPerception = Trained<BlurryCircleCamera, RidgePixelMap, SyntheticData>;
+
+/// The synthetic experiment's own stage-1 results.
 #[derive(Debug, Clone)]
-pub struct TrainedPerception {
-    /// The camera.
-    pub camera: BlurryCircleCamera,
-    /// The fitted map.
-    pub map: LinearMap,
-    /// Its fused separable form (the loop's perception step for noiseless images).
-    pub separable: crate::perception::SeparableMap,
+pub struct SyntheticData {
     /// Summary (serialisable).
     pub summary: DataSummary,
-    /// Training positions `C x_d` (all training states, in order).
-    pub training_positions: Vec<[f64; 2]>,
-    /// Training images' errors `e_d = p(z_d) - C x_d` (from the rendered training images).
-    pub training_errors: Vec<[f64; 2]>,
-    /// Hold-out positions and their errors (from the rendered hold-out images).
-    pub holdout_positions: Vec<[f64; 2]>,
-    /// Errors at the hold-out positions.
-    pub holdout_errors: Vec<[f64; 2]>,
     /// The training dataset (states, images, labels), for saving.
     pub training_dataset: PerceptionDataset,
 }
@@ -67,9 +61,15 @@ pub struct DataSummary {
 
 /// LQR gain of the data-collecting controller, `u = K x` (so `u = K (x - x_ref)` tracks).
 pub fn training_gain(cfg: &SyntheticConfig) -> Result<Mat, SimError> {
-    let sys = double_integrator(2, cfg.training.dt, InputScaling::Unit)?;
-    let q = Mat::identity(4, 4) * cfg.training.lqr_q;
-    let r = Mat::identity(2, 2) * cfg.training.lqr_r;
+    lqr_tracking_gain(cfg.training.dt, cfg.training.lqr_q, cfg.training.lqr_r)
+}
+
+/// The LQR gain `K` (`u = K x`) of the 2-D double integrator with time step `dt`, `Q = q I`,
+/// `R = rho I`: the data-collecting controller of every experiment.
+pub fn lqr_tracking_gain(dt: f64, q: f64, rho: f64) -> Result<Mat, SimError> {
+    let sys = double_integrator(2, dt, InputScaling::Unit)?;
+    let q = Mat::identity(4, 4) * q;
+    let r = Mat::identity(2, 2) * rho;
     Ok(lqr(&sys, &q, &r)?.k)
 }
 
@@ -141,8 +141,18 @@ pub fn train_perception(cfg: &SyntheticConfig) -> Result<TrainedPerception, SimE
             form: RidgeForm::Auto,
         },
     )?;
-    let (training_positions, training_errors) = errors_of(&fit.map, &train)?;
-    let (holdout_positions, holdout_errors) = errors_of(&fit.map, &hold)?;
+    let (_, training_errors) = errors_of(&fit.map, &train)?;
+    let (_, holdout_errors) = errors_of(&fit.map, &hold)?;
+    let training_states = states(&splits.training);
+    let holdout_states = states(&splits.holdout);
+    if training_states.len() != training_errors.len()
+        || holdout_states.len() != holdout_errors.len()
+    {
+        return Err(SimError::Stage {
+            stage: "data",
+            message: "a rendered dataset has fewer images than states".into(),
+        });
+    }
     let holdout_max_abs = holdout_errors
         .iter()
         .map(|e| e[0].abs().max(e[1].abs()))
@@ -163,15 +173,20 @@ pub fn train_perception(cfg: &SyntheticConfig) -> Result<TrainedPerception, SimE
     };
     let (h, w) = (cfg.camera.height, cfg.camera.width);
     let separable = crate::perception::SeparableMap::new(&fit.map, h, w)?;
-    Ok(TrainedPerception {
+    Ok(Trained {
         camera,
-        separable,
-        map: fit.map,
-        summary,
-        training_positions,
+        map: RidgePixelMap {
+            linear: fit.map,
+            separable,
+        },
+        training_states,
         training_errors,
-        holdout_positions,
+        holdout_states,
         holdout_errors,
-        training_dataset: train,
+        failures: Default::default(),
+        details: SyntheticData {
+            summary,
+            training_dataset: train,
+        },
     })
 }

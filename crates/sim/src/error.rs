@@ -61,6 +61,9 @@ pub enum SimError {
     /// An error of the LTI layer (LQR, plants).
     #[error(transparent)]
     Lti(#[from] LtiError),
+    /// An error of the dashboard world (scene settings, camera, rendering, recorded frames).
+    #[error(transparent)]
+    Scene(#[from] sightline_scene::SceneError),
     /// An error writing the report (including refusal to overwrite results without `force`).
     #[error(transparent)]
     Report(#[from] ReportError),

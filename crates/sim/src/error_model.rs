@@ -37,55 +37,10 @@ use sightline_robust::{
 };
 use sightline_sls::problem::Block;
 use sightline_sls::{minimize_ratio, FirResponse, SolverSettings, SynthesisStatus};
-use sightline_vision::{BlurryCircleCamera, CircleReference, LinearMap};
 
-use crate::config::SyntheticConfig;
-use crate::data::TrainedPerception;
+use crate::config::{DesignSettings, ErrorModelSettings, RolloutSettings};
 use crate::error::SimError;
-use crate::perception::Perceiver;
-
-/// `e(pos)` as an [`ErrorOracle`] for the slope estimate: the same perception step as the loop.
-/// With pixel noise, each evaluation draws its noise from a ChaCha8 stream seeded by the bits
-/// of the position (so the estimate is reproducible and thread-count independent).
-pub struct PositionErrorOracle<'a> {
-    /// Camera.
-    pub camera: &'a BlurryCircleCamera,
-    /// Map.
-    pub map: &'a LinearMap,
-    /// Its separable form.
-    pub separable: &'a crate::perception::SeparableMap,
-    /// Seed of the pixel noise (noisy cameras only).
-    pub noise_seed: u64,
-}
-
-impl ErrorOracle for PositionErrorOracle<'_> {
-    fn state_dim(&self) -> usize {
-        2
-    }
-    fn error_dim(&self) -> usize {
-        2
-    }
-    fn error(&self, x: &[f64], e: &mut [f64]) {
-        let pos = [x[0], x[1]];
-        let out = Perceiver::new(self.camera, self.map).and_then(|p| {
-            let mut p = p.with_separable(self.separable);
-            if p.is_noisy() {
-                let seed = self.noise_seed
-                    ^ x[0].to_bits().rotate_left(17)
-                    ^ x[1].to_bits().rotate_left(41);
-                let mut rng = ChaCha8Rng::seed_from_u64(seed);
-                p.error(pos, Some(&mut rng))
-            } else {
-                p.error(pos, None)
-            }
-        });
-        match out {
-            Ok(v) => e.copy_from_slice(&v),
-            // A non-finite error makes estimate_slope report the offending sample.
-            Err(_) => e.iter_mut().for_each(|v| *v = f64::NAN),
-        }
-    }
-}
+use crate::pipeline::{Position, Reference};
 
 /// The waypoint task of Prop. 4.3 with its ingredients.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -167,12 +122,12 @@ pub struct ErrorModelSummary {
 
 impl ErrorModelStage {
     /// The serialisable summary.
-    pub fn summary(&self, cfg: &SyntheticConfig) -> ErrorModelSummary {
+    pub fn summary(&self, settings: &ErrorModelSettings) -> ErrorModelSummary {
         ErrorModelSummary {
             model: self.model,
             slope_median: self.slope.median,
             slope_q90: self.slope.q90,
-            grid_points_per_axis: cfg.error_model.grid_points_per_axis,
+            grid_points_per_axis: settings.grid_points_per_axis,
             slope_points: self.slope_points.len(),
             task: self.task,
             radius_auto: self.radius_auto,
@@ -209,14 +164,14 @@ pub fn waypoint_plant(dt: f64, velocity_scale: f64) -> Result<sightline_lti::Sta
 /// `tracking_states = [0, 2]` (the positions), and `Q = I` in the original coordinates, i.e.
 /// `Q'^1/2 = T^-1` in the scaled ones (so the objective is the paper's for every `s`).
 pub fn robust_problem(
-    cfg: &SyntheticConfig,
+    cfg: &DesignSettings,
     model: ErrorModel,
     task: &TaskBounds,
     objective: RobustObjective,
 ) -> Result<RobustProblem, SimError> {
     let s = cfg.synthesis.velocity_scale;
     Ok(RobustProblem {
-        system: waypoint_plant(cfg.training.dt, s)?,
+        system: waypoint_plant(cfg.dt, s)?,
         q_sqrt: state_scaling(1.0 / s),
         r_sqrt: Mat::identity(2, 2),
         horizon: cfg.synthesis.horizon,
@@ -256,7 +211,7 @@ pub fn gamma_cap(model: ErrorModel, task: &TaskBounds) -> Option<f64> {
 }
 
 /// Conic solver settings of every solve.
-pub fn solver_settings(cfg: &SyntheticConfig) -> SolverSettings {
+pub fn solver_settings(cfg: &DesignSettings) -> SolverSettings {
     SolverSettings {
         max_iter: cfg.synthesis.max_iter,
         iterative_refinement: cfg.synthesis.iterative_refinement,
@@ -323,11 +278,13 @@ fn inf_dist(a: [f64; 2], b: [f64; 2]) -> f64 {
 }
 
 /// `(Delta_ref, r_ref)` of the rollout reference (module docs).
-pub fn task_bounds(cfg: &SyntheticConfig, training: &ErrorDataset) -> Result<TaskBounds, SimError> {
-    let circle: CircleReference = cfg.reference.to_circle();
-    let ro = &cfg.rollouts;
-    // The circle is periodic: one period (or the rollout length if shorter) covers every step.
-    let kmax = ro.steps.min(circle.period);
+pub fn task_bounds(
+    circle: &dyn Reference,
+    ro: &RolloutSettings,
+    training: &ErrorDataset,
+) -> Result<TaskBounds, SimError> {
+    // The reference is periodic: one period (or the rollout length if shorter) covers every step.
+    let kmax = ro.steps.min(circle.period());
     let mut nominal_step = 0.0f64;
     let mut nominal_distance = 0.0f64;
     for k in 0..=kmax {
@@ -348,32 +305,85 @@ pub fn task_bounds(cfg: &SyntheticConfig, training: &ErrorDataset) -> Result<Tas
     })
 }
 
-/// Runs stage 2. `progress` is called once per radius candidate.
+/// The data of stage 2 (positions and errors from stage 1, the reference, the settings).
+#[derive(Clone, Copy)]
+pub struct ErrorModelInputs<'a> {
+    /// Error-model settings.
+    pub settings: &'a ErrorModelSettings,
+    /// The synthesis settings (the radius rule solves `gamma_min`).
+    pub design: &'a DesignSettings,
+    /// The rollouts' nominal reference.
+    pub reference: &'a dyn Reference,
+    /// Rollout settings (offsets and noise of the reference: the task bounds).
+    pub rollouts: &'a RolloutSettings,
+    /// Training positions `C x_d`.
+    pub training_positions: &'a [Position],
+    /// Their errors `e_d`.
+    pub training_errors: &'a [[f64; 2]],
+    /// Hold-out positions.
+    pub holdout_positions: &'a [Position],
+    /// Their errors.
+    pub holdout_errors: &'a [[f64; 2]],
+    /// Far test positions of the error profile (evaluated through `oracle`).
+    pub test_points: &'a [Vec<f64>],
+    /// Measured `(position, error)` samples to estimate the slope from instead of evaluating
+    /// `oracle` on a grid in each ball (frames recorded elsewhere cannot be rendered at new
+    /// positions): the samples within `r` of each training point form its group
+    /// (`estimate_slope_from_samples`). `None`: the grid through the oracle.
+    pub slope_samples: Option<&'a [(Position, [f64; 2])]>,
+}
+
+/// Runs stage 2: `oracle` is `e(pos)` through the loop's camera and map. `progress` is called
+/// once per radius candidate.
 pub fn build_error_model(
-    cfg: &SyntheticConfig,
-    data: &TrainedPerception,
+    inputs: &ErrorModelInputs<'_>,
+    oracle: &dyn ErrorOracle,
     progress: &(dyn Fn() + Sync),
 ) -> Result<ErrorModelStage, SimError> {
     let t0 = std::time::Instant::now();
-    let em = &cfg.error_model;
-    let states: Vec<Vec<f64>> = data.training_positions.iter().map(|p| p.to_vec()).collect();
-    let errs: Vec<Vec<f64>> = data.training_errors.iter().map(|e| e.to_vec()).collect();
+    let em = inputs.settings;
+    let cfg = inputs.design;
+    let states: Vec<Vec<f64>> = inputs
+        .training_positions
+        .iter()
+        .map(|p| p.to_vec())
+        .collect();
+    let errs: Vec<Vec<f64>> = inputs.training_errors.iter().map(|e| e.to_vec()).collect();
     let dataset = ErrorDataset::new(&states, &errs, Norm::Inf)?;
     let r0 = dataset.r0();
-    let task = task_bounds(cfg, &dataset)?;
+    let task = task_bounds(inputs.reference, inputs.rollouts, &dataset)?;
     let n = states.len();
     let stride = n.div_ceil(em.max_slope_points).max(1);
     let slope_points: Vec<usize> = (0..n).step_by(stride).collect();
     let centers: Vec<Vec<f64>> = slope_points.iter().map(|&i| states[i].clone()).collect();
-    let oracle = PositionErrorOracle {
-        camera: &data.camera,
-        map: &data.map,
-        separable: &data.separable,
-        noise_seed: cfg.seeds().pixel_noise,
+    let samples_index = match inputs.slope_samples {
+        Some(smp) => {
+            let pts: Vec<Vec<f64>> = smp.iter().map(|(p, _)| p.to_vec()).collect();
+            let es: Vec<Vec<f64>> = smp.iter().map(|(_, e)| e.to_vec()).collect();
+            Some((smp, ErrorDataset::new(&pts, &es, Norm::Inf)?))
+        }
+        None => None,
     };
     let slope_at = |r: f64| -> Result<SlopeEstimate, SimError> {
+        if let Some((smp, index)) = &samples_index {
+            let mut groups = Vec::with_capacity(slope_points.len());
+            for &i in &slope_points {
+                let near = index.within(&states[i], r)?;
+                groups.push(sightline_robust::LocalSamples {
+                    x_d: states[i].clone(),
+                    e_d: errs[i].clone(),
+                    states: near.iter().map(|n| smp[n.index].0.to_vec()).collect(),
+                    errors: near.iter().map(|n| smp[n.index].1.to_vec()).collect(),
+                });
+            }
+            return Ok(sightline_robust::estimate_slope_from_samples(
+                &groups,
+                r,
+                Norm::Inf,
+            )?);
+        }
         Ok(estimate_slope(
-            &oracle,
+            oracle,
             &centers,
             r,
             Norm::Inf,
@@ -436,18 +446,22 @@ pub fn build_error_model(
     let safe_set = SafeSet::new(dataset, model.slope, model.radius)?;
 
     // Error profile: hold-out positions (near the training data) and uniform far test points.
-    let hold_states: Vec<Vec<f64>> = data.holdout_positions.iter().map(|p| p.to_vec()).collect();
-    let hold_errs: Vec<Vec<f64>> = data.holdout_errors.iter().map(|e| e.to_vec()).collect();
+    let hold_states: Vec<Vec<f64>> = inputs
+        .holdout_positions
+        .iter()
+        .map(|p| p.to_vec())
+        .collect();
+    let hold_errs: Vec<Vec<f64>> = inputs.holdout_errors.iter().map(|e| e.to_vec()).collect();
     let holdout = ErrorDataset::new(&hold_states, &hold_errs, Norm::Inf)?;
     let holdout_profile = safe_set.error_profile(&holdout)?;
-    let test_profile = if em.test_points > 0 {
-        let pts = uniform_fov_points(cfg, em.test_points);
+    let test_profile = if !inputs.test_points.is_empty() {
+        let pts = inputs.test_points;
         let mut errs = vec![vec![0.0; 2]; pts.len()];
         use rayon::prelude::*;
         errs.par_iter_mut().zip(pts.par_iter()).for_each(|(e, x)| {
             oracle.error(x, e);
         });
-        let test = ErrorDataset::new(&pts, &errs, Norm::Inf)?;
+        let test = ErrorDataset::new(pts, &errs, Norm::Inf)?;
         safe_set.error_profile(&test)?
     } else {
         Vec::new()
@@ -473,12 +487,16 @@ pub fn build_error_model(
     })
 }
 
-/// `count` positions uniform over the camera's field of view (seeded by `seeds().test_points`).
-fn uniform_fov_points(cfg: &SyntheticConfig, count: usize) -> Vec<Vec<f64>> {
+/// `count` positions uniform over the box `fov_x x fov_y` (seeded by `seed`; the synthetic
+/// experiment's far test points over the camera's field of view, `seeds().test_points`).
+pub fn uniform_fov_points(
+    [x0, x1]: [f64; 2],
+    [y0, y1]: [f64; 2],
+    seed: u64,
+    count: usize,
+) -> Vec<Vec<f64>> {
     use rand::RngExt;
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seeds().test_points);
-    let [x0, x1] = cfg.camera.fov_x;
-    let [y0, y1] = cfg.camera.fov_y;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..count)
         .map(|_| vec![rng.random_range(x0..=x1), rng.random_range(y0..=y1)])
         .collect()
@@ -487,6 +505,7 @@ fn uniform_fov_points(cfg: &SyntheticConfig, count: usize) -> Vec<Vec<f64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::SyntheticConfig;
     use rand::RngExt;
 
     fn task(r_ref: f64, delta_ref: f64) -> TaskBounds {
@@ -586,7 +605,7 @@ mod tests {
             let mut cfg = SyntheticConfig::default();
             cfg.synthesis.horizon = 60;
             cfg.synthesis.velocity_scale = s;
-            let p = robust_problem(&cfg, model, &t, RobustObjective::L1).unwrap();
+            let p = robust_problem(&cfg.design_settings(), model, &t, RobustObjective::L1).unwrap();
             let (status, gm) = gamma_min(&p).unwrap();
             assert_eq!(status, SynthesisStatus::Optimal, "s = {s}");
             let nominal = sightline_robust::synthesis::nominal_l1(&p, 1e-3).unwrap();

@@ -23,12 +23,14 @@
 pub mod bench;
 pub mod config;
 pub mod controllers;
+pub mod dashboard;
 pub mod data;
 pub mod error;
 pub mod error_model;
 pub mod fir;
 pub mod perception;
-mod progress;
+pub mod pipeline;
+pub mod progress;
 pub mod report;
 pub mod rollout;
 pub mod summary;
@@ -47,12 +49,13 @@ pub use fir::FastFirController;
 pub use rollout::RolloutTrace;
 pub use summary::{CertificateCheck, ControllerSummary, GammaSource};
 
-use crate::controllers::design_all;
 use crate::data::{train_perception, DataSummary};
-use crate::error_model::{build_error_model, ErrorModelSummary};
+use crate::error_model::ErrorModelSummary;
+pub use crate::pipeline::{
+    run_stages, write_report, Camera, CoreSettings, FailurePolicy, Measurement, PerceptionFailure,
+    PerceptionMap, Reference, Scenario, Stages, State, Trained,
+};
 use crate::progress::Progress;
-use crate::rollout::{run_rollouts, RolloutSetup};
-use crate::summary::summarize_controller;
 
 /// How a run is executed (not part of the experiment's configuration).
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -82,15 +85,16 @@ pub struct StageTimes {
     pub total: f64,
 }
 
-/// Everything a run found (also written as `results.json`).
+/// Everything a run found (also written as `results.json`), for any experiment: `C` is its
+/// configuration, `D` the summary of its stage 1.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SyntheticSummary {
+pub struct ExperimentSummary<C, D> {
     /// The validated configuration.
-    pub config: SyntheticConfig,
+    pub config: C,
     /// Every seed used.
     pub seeds: Seeds,
     /// Stage 1.
-    pub data: DataSummary,
+    pub data: D,
     /// Stage 2.
     pub error_model: ErrorModelSummary,
     /// Stage 3.
@@ -106,6 +110,71 @@ pub struct SyntheticSummary {
     pub files: Vec<String>,
 }
 
+/// The synthetic experiment's summary.
+pub type SyntheticSummary = ExperimentSummary<SyntheticConfig, DataSummary>;
+
+/// The synthetic experiment as a [`Scenario`] of the generic pipeline: the blurry-circle camera,
+/// the ridge map trained on LQR trajectories around the circle ([`data::train_perception`]), far
+/// test points uniform over the field of view.
+pub struct SyntheticScenario<'a> {
+    cfg: &'a SyntheticConfig,
+    circle: sightline_vision::CircleReference,
+}
+
+impl<'a> SyntheticScenario<'a> {
+    /// The scenario of a (validated) configuration.
+    pub fn new(cfg: &'a SyntheticConfig) -> Result<Self, SimError> {
+        cfg.validate()?;
+        Ok(Self {
+            cfg,
+            circle: cfg.reference.to_circle(),
+        })
+    }
+}
+
+impl Scenario for SyntheticScenario<'_> {
+    type Camera = sightline_vision::BlurryCircleCamera;
+    type Map = perception::RidgePixelMap;
+    type Details = data::SyntheticData;
+
+    fn core(&self) -> CoreSettings<'_> {
+        CoreSettings {
+            seeds: self.cfg.seeds(),
+            design: self.cfg.design_settings(),
+            error_model: &self.cfg.error_model,
+            rollouts: &self.cfg.rollouts,
+        }
+    }
+
+    fn reference(&self) -> &dyn Reference {
+        &self.circle
+    }
+
+    fn train_label(&self) -> &'static str {
+        "training data and ridge map"
+    }
+
+    fn train(&self, pg: &Progress) -> Result<data::TrainedPerception, SimError> {
+        let bar = pg.spinner(self.train_label());
+        let t = train_perception(self.cfg);
+        bar.finish();
+        t
+    }
+
+    fn test_points(&self) -> Vec<Vec<f64>> {
+        let em = &self.cfg.error_model;
+        if em.test_points == 0 {
+            return Vec::new();
+        }
+        error_model::uniform_fov_points(
+            self.cfg.camera.fov_x,
+            self.cfg.camera.fov_y,
+            self.cfg.seeds().test_points,
+            em.test_points,
+        )
+    }
+}
+
 /// The in-memory result of the stages before the report (for tests and other front ends).
 #[derive(Debug, Clone)]
 pub struct Experiment {
@@ -119,99 +188,26 @@ pub struct Experiment {
     pub error_model: error_model::ErrorModelStage,
 }
 
-/// Runs stages 1-4 (no files written) on the current rayon pool.
+/// Runs stages 1-4 of the synthetic experiment (no files written) on the current rayon pool.
 pub fn run_experiment(cfg: &SyntheticConfig, progress: bool) -> Result<Experiment, SimError> {
-    cfg.validate()?;
-    let t0 = Instant::now();
-    let pg = Progress::new(progress);
-    let seeds = cfg.seeds();
-
-    let bar = pg.spinner("training data and ridge map");
-    let perception = train_perception(cfg)?;
-    bar.finish();
-    let t_data = t0.elapsed().as_secs_f64();
-
-    let n_radii = if cfg.error_model.radius.is_some() {
-        1
-    } else {
-        cfg.error_model.radius_candidates.len()
-    };
-    let bar = pg.bar(n_radii as u64, "error model (slope, radius)");
-    let em = build_error_model(cfg, &perception, &|| bar.inc(1))?;
-    bar.finish();
-    let t_em = t0.elapsed().as_secs_f64();
-
-    let bar = pg.bar(
-        4,
-        "synthesis (robust L1, robust LQG, nominal L1, nominal LQG)",
-    );
-    let designs = design_all(cfg, &em, &|_| bar.inc(1))?;
-    bar.finish();
-    let t_syn = t0.elapsed().as_secs_f64();
-
-    let setup = RolloutSetup {
-        camera: &perception.camera,
-        map: &perception.map,
-        separable: &perception.separable,
-        safe_set: &em.safe_set,
-        circle: cfg.reference.to_circle(),
-        settings: &cfg.rollouts,
-        dt: cfg.training.dt,
-        seed: seeds.rollouts,
-        noise_seed: seeds.rollouts ^ 0x5EED_0F9A_1E00_u64,
-    };
-    let robust_gamma = designs
-        .iter()
-        .find(|d| d.kind == ControllerKind::RobustL1)
-        .and_then(|d| d.record.certified_gamma());
-    let active = designs.iter().filter(|d| d.controller.is_some()).count();
-    let bar = pg.bar((active * cfg.rollouts.count) as u64, "closed-loop rollouts");
-    let mut runs = Vec::new();
-    let mut rows = Vec::new();
-    for d in &designs {
-        let (gamma, source) = match (d.record.certified_gamma(), robust_gamma) {
-            (Some(g), _) => (Some(g), GammaSource::OwnCertificate),
-            (None, Some(g)) => (Some(g), GammaSource::RobustL1Certificate),
-            (None, None) => (None, GammaSource::None),
-        };
-        let traces = match &d.controller {
-            Some(c) => run_rollouts(&setup, c, gamma, &|| bar.inc(1))?,
-            None => Vec::new(),
-        };
-        rows.push(summarize_controller(
-            &d.record, gamma, source, &em.task, &traces,
-        ));
-        runs.push((d.kind, traces));
-    }
-    bar.finish();
-    let t_roll = t0.elapsed().as_secs_f64();
-    let certificate_violations = rows
-        .iter()
-        .filter_map(|r| r.certificate_check.map(|c| c.violations()))
-        .sum();
+    let scenario = SyntheticScenario::new(cfg)?;
+    let st = run_stages(&scenario, progress)?;
     let summary = SyntheticSummary {
         config: cfg.clone(),
-        seeds,
-        data: perception.summary.clone(),
-        error_model: em.summary(cfg),
-        designs: designs.iter().map(|d| d.record.clone()).collect(),
-        controllers: rows,
-        certificate_violations,
-        times: StageTimes {
-            data: t_data,
-            error_model: t_em - t_data,
-            synthesis: t_syn - t_em,
-            rollouts: t_roll - t_syn,
-            report: 0.0,
-            total: t_roll,
-        },
+        seeds: cfg.seeds(),
+        data: st.trained.details.summary.clone(),
+        error_model: st.error_model.summary(&cfg.error_model),
+        designs: st.designs,
+        controllers: st.controllers,
+        certificate_violations: st.certificate_violations,
+        times: st.times,
         files: Vec::new(),
     };
     Ok(Experiment {
         summary,
-        runs,
-        perception,
-        error_model: em,
+        runs: st.runs,
+        perception: st.trained,
+        error_model: st.error_model,
     })
 }
 
@@ -224,6 +220,48 @@ fn json_bytes<T: Serialize>(what: &'static str, v: &T) -> Result<Vec<u8>, SimErr
 
 /// Size limit of the training images for [`SaveDataset::Auto`] (16 MiB).
 pub const AUTO_DATASET_BYTES: usize = 16 << 20;
+
+/// Writes `results.json` (the summary, with `files` and the report and total times filled in)
+/// and `manifest.json` last (config, seeds, versions, file hashes), for any experiment. `times`:
+/// the run's start (wall clock and monotonic) and the start of the report.
+pub fn finish_run<C: Serialize, D: Serialize>(
+    dir: &OutputDir,
+    summary: &mut ExperimentSummary<C, D>,
+    mut files: Vec<std::path::PathBuf>,
+    base_seed: u64,
+    opts: &RunOptions,
+    (started, t0, t_report): (SystemTime, Instant, Instant),
+) -> Result<(), SimError> {
+    let root = dir.path().to_path_buf();
+    summary.files = files
+        .iter()
+        .map(|p| {
+            p.strip_prefix(&root)
+                .unwrap_or(p)
+                .to_string_lossy()
+                .into_owned()
+        })
+        .collect();
+    summary.files.push("results.json".into());
+    summary.times.report = t_report.elapsed().as_secs_f64();
+    summary.times.total = t0.elapsed().as_secs_f64();
+    let p = dir.write_file("results.json", &json_bytes("results", &*summary)?)?;
+    files.push(p);
+    let seeds = serde_json::json!({ "base": base_seed, "derived": summary.seeds });
+    let run = RunInfo {
+        tool: "sightline".into(),
+        version: env!("CARGO_PKG_VERSION").into(),
+        command_line: opts.command_line.clone(),
+        config: serde_json::to_value(&summary.config).map_err(|source| SimError::Json {
+            what: "config",
+            source,
+        })?,
+        seeds,
+    };
+    let manifest = Manifest::build(dir, run, started, t0.elapsed(), &files)?;
+    manifest.write(dir)?;
+    Ok(())
+}
 
 /// Runs the whole synthetic experiment and writes its report into `out`.
 ///
@@ -242,18 +280,17 @@ pub fn reproduce_synthetic(
     let started = SystemTime::now();
     let t0 = Instant::now();
     let dir = OutputDir::create(out, opts.force)?;
-    let exp = run_experiment(cfg, opts.progress)?;
+    let scenario = SyntheticScenario::new(cfg)?;
+    let st = run_stages(&scenario, opts.progress)?;
     let t_report = Instant::now();
-    let mut files = Vec::new();
-    files.extend(report::write_error_profile(&dir, &exp.error_model)?);
-    files.extend(report::write_tracking(&dir, cfg.training.dt, &exp.runs)?);
-    files.extend(report::write_summary_table(&dir, &exp.summary.controllers)?);
+    let mut files = write_report(&dir, cfg.training.dt, &st)?;
+    let details = &st.trained.details;
     if cfg.output.save_map {
         let p = dir.join("perception_map.json");
-        exp.perception.map.save_json(&p)?;
+        st.trained.map.linear.save_json(&p)?;
         files.push(p);
     }
-    let ds = &exp.perception.training_dataset;
+    let ds = &details.training_dataset;
     let save_ds = match cfg.output.save_dataset {
         SaveDataset::Always => true,
         SaveDataset::Never => false,
@@ -264,34 +301,24 @@ pub fn reproduce_synthetic(
         ds.save_npz(&p)?;
         files.push(p);
     }
-    let mut summary = exp.summary;
-    let root = dir.path().to_path_buf();
-    summary.files = files
-        .iter()
-        .map(|p| {
-            p.strip_prefix(&root)
-                .unwrap_or(p)
-                .to_string_lossy()
-                .into_owned()
-        })
-        .collect();
-    summary.files.push("results.json".into());
-    summary.times.report = t_report.elapsed().as_secs_f64();
-    summary.times.total = t0.elapsed().as_secs_f64();
-    let p = dir.write_file("results.json", &json_bytes("results", &summary)?)?;
-    files.push(p);
-    let seeds = serde_json::json!({ "base": cfg.seed, "derived": summary.seeds });
-    let run = RunInfo {
-        tool: "sightline".into(),
-        version: env!("CARGO_PKG_VERSION").into(),
-        command_line: opts.command_line.clone(),
-        config: serde_json::to_value(cfg).map_err(|source| SimError::Json {
-            what: "config",
-            source,
-        })?,
-        seeds,
+    let mut summary = SyntheticSummary {
+        config: cfg.clone(),
+        seeds: cfg.seeds(),
+        data: details.summary.clone(),
+        error_model: st.error_model.summary(&cfg.error_model),
+        designs: st.designs,
+        controllers: st.controllers,
+        certificate_violations: st.certificate_violations,
+        times: st.times,
+        files: Vec::new(),
     };
-    let manifest = Manifest::build(&dir, run, started, t0.elapsed(), &files)?;
-    manifest.write(&dir)?;
+    finish_run(
+        &dir,
+        &mut summary,
+        files,
+        cfg.seed,
+        opts,
+        (started, t0, t_report),
+    )?;
     Ok(summary)
 }

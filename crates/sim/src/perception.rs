@@ -175,3 +175,92 @@ impl<'a> Perceiver<'a> {
         Ok([y[0] - pos[0], y[1] - pos[1]])
     }
 }
+
+/// An image of the blurry-circle camera as the loop holds it: the separable factors
+/// `I = g_y g_x^T` of a noiseless image (exact, `width + height` numbers), or the dense pixels of
+/// a noisy one.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PixelImage {
+    /// `gx` (`width` entries) and `gy` (`height` entries) of `I = gy gx^T`.
+    Factors {
+        /// Column factor.
+        gx: Vec<f64>,
+        /// Row factor.
+        gy: Vec<f64>,
+    },
+    /// Row-major pixels.
+    Dense(Vec<f32>),
+}
+
+impl crate::pipeline::Camera for BlurryCircleCamera {
+    type Image = PixelImage;
+
+    fn blank_image(&self) -> PixelImage {
+        let (h, w) = self.image_shape();
+        if self.config().pixel_noise_std > 0.0 {
+            PixelImage::Dense(vec![0.0; w * h])
+        } else {
+            PixelImage::Factors {
+                gx: vec![0.0; w],
+                gy: vec![0.0; h],
+            }
+        }
+    }
+
+    fn is_noisy(&self) -> bool {
+        self.config().pixel_noise_std > 0.0
+    }
+
+    fn depends_on_velocity(&self) -> bool {
+        false
+    }
+
+    fn in_view(&self, x: &crate::pipeline::State) -> bool {
+        let fov = self.config().fov;
+        let (p0, p1) = (x[0], x[2]);
+        !(p0 < fov.x[0] || p0 > fov.x[1] || p1 < fov.y[0] || p1 > fov.y[1])
+    }
+
+    fn capture(
+        &self,
+        x: &crate::pipeline::State,
+        rng: Option<&mut dyn Rng>,
+        out: &mut PixelImage,
+    ) -> Result<(), SimError> {
+        let pos = [x[0], x[2]];
+        match out {
+            PixelImage::Factors { gx, gy } => self.separable_factors(&pos, gx, gy)?,
+            PixelImage::Dense(img) => self.render(&pos, rng, img)?,
+        }
+        Ok(())
+    }
+}
+
+/// The ridge map `p(z) = W z + b` of the synthetic experiment with its fused separable form.
+#[derive(Debug, Clone)]
+pub struct RidgePixelMap {
+    /// The fitted map.
+    pub linear: LinearMap,
+    /// Its separable form (noiseless images).
+    pub separable: SeparableMap,
+}
+
+impl crate::pipeline::PerceptionMap<PixelImage> for RidgePixelMap {
+    type Scratch = ();
+
+    fn scratch(&self) {}
+
+    #[inline]
+    fn perceive(
+        &self,
+        image: &PixelImage,
+        _: &mut (),
+    ) -> Result<crate::pipeline::Measurement, SimError> {
+        let mut y = [0.0; 2];
+        match image {
+            PixelImage::Factors { gx, gy } => self.separable.predict(gx, gy, &mut y),
+            PixelImage::Dense(img) => self.linear.predict(img, &mut y)?,
+        }
+        Ok(crate::pipeline::Measurement::Estimate(y))
+    }
+}

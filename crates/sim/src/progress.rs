@@ -5,12 +5,13 @@ use std::io::IsTerminal;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 /// Factory of progress bars that are either all visible or all hidden.
-pub(crate) struct Progress {
+pub struct Progress {
     visible: bool,
 }
 
 impl Progress {
-    pub(crate) fn new(requested: bool) -> Self {
+    /// Visible bars when `requested` and stderr is a terminal; hidden ones otherwise.
+    pub fn new(requested: bool) -> Self {
         Self {
             visible: requested && std::io::stderr().is_terminal(),
         }
@@ -25,7 +26,7 @@ impl Progress {
     }
 
     /// A bar of `len` steps.
-    pub(crate) fn bar(&self, len: u64, message: &'static str) -> ProgressBar {
+    pub fn bar(&self, len: u64, message: &'static str) -> ProgressBar {
         let pb = ProgressBar::with_draw_target(Some(len), self.target());
         if let Ok(style) = ProgressStyle::with_template(
             "{msg:50} [{elapsed_precise}] {wide_bar} {pos}/{len} (eta {eta})",
@@ -37,7 +38,7 @@ impl Progress {
     }
 
     /// A spinner for a stage without a step count.
-    pub(crate) fn spinner(&self, message: &'static str) -> ProgressBar {
+    pub fn spinner(&self, message: &'static str) -> ProgressBar {
         let pb = ProgressBar::with_draw_target(None, self.target());
         if let Ok(style) = ProgressStyle::with_template("{msg:50} [{elapsed_precise}] {spinner}") {
             pb.set_style(style);

@@ -1,10 +1,11 @@
 //! Stage 4: closed-loop rollouts from pixels.
 //!
-//! Rollout `i` of a controller, `k = 0 .. steps-1`:
+//! Rollout `i` of a controller, `k = 0 .. steps-1`, for any [`Camera`] `q` and
+//! [`PerceptionMap`] `p`:
 //!
 //! ```text
-//! r_k   = c_k + o + n_k                       (circle, per-rollout offset, per-step noise)
-//! y_k   = p(q(C xi_k))                        (image of the TRUE position, through the map)
+//! r_k   = c_k + o + n_k                       (reference, per-rollout offset, per-step noise)
+//! y_k   = p(q(xi_k))                          (image of the TRUE state, through the map)
 //! u_k   = K(y_0 - r_0, ..., y_k - r_k)        (the controller sees y - r: tracking-error form)
 //! xi_{k+1} = A xi_k + B u_k                   (the true double integrator)
 //! ```
@@ -14,12 +15,19 @@
 //! `C xi_k` to the nearest training position, and whether `C xi_k` is in the safe set
 //! `X_gamma` (Lemma 3.1) for the `gamma` the controller is checked against.
 //!
-//! **Leaving the view.** When `C xi_k` is outside the camera's field of view the blob leaves the
-//! image (it is still the true image of that position: mostly black), the map's output is
-//! meaningless, and the step is flagged (`left_view_at` is the first such step). The rollout
+//! **Leaving the view.** When `xi_k` is outside what the camera is meant to see
+//! ([`Camera::in_view`]; the synthetic camera: its field of view, where the blob leaves the image,
+//! still the true image of that position: mostly black), the map's output is meaningless, and
+//! the step is flagged (`left_view_at` is the first such step). The rollout
 //! keeps going by default (`stop_on_left_view = false`); it stops when that option is set, or when
 //! the state is no longer finite or exceeds `1e6` in magnitude (`stopped_at`). After a stop the
 //! recorded series hold their last value (so time-wise quantiles stay defined).
+//!
+//! **Perception failures.** When the map returns [`Measurement::Failed`], the step is counted
+//! (`perception_failures`, `first_failure_at`, `failure_reasons` by kind) and
+//! [`FailurePolicy`] decides: hold the last estimate (before the first success: `r_k`, so the
+//! controller sees zero tracking error), or stop. The recorded perception error of a held step
+//! is that of the value the controller was fed.
 //!
 //! **Randomness.** Rollout `i` draws `d`, `o` and `n_k` from `ChaCha8Rng::seed_from_u64(seed)` on
 //! stream `i`, and pixel noise (if any) from a second generator on stream `i`: every controller
@@ -30,29 +38,27 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use sightline_robust::SafeSet;
-use sightline_vision::{BlurryCircleCamera, CircleReference, LinearMap};
 
 use crate::config::RolloutSettings;
 use crate::controllers::LoopController;
 use crate::error::SimError;
-use crate::perception::Perceiver;
+use crate::pipeline::{
+    Camera, FailureCounts, FailurePolicy, Measurement, PerceptionMap, Reference,
+};
 
 /// Magnitude beyond which a state counts as diverged and the rollout stops.
 pub const DIVERGED: f64 = 1e6;
 
 /// Everything a rollout needs besides the controller.
-#[derive(Debug, Clone, Copy)]
-pub struct RolloutSetup<'a> {
+pub struct RolloutSetup<'a, C, M> {
     /// Camera.
-    pub camera: &'a BlurryCircleCamera,
+    pub camera: &'a C,
     /// Perception map.
-    pub map: &'a LinearMap,
-    /// Its separable form (used for noiseless images).
-    pub separable: &'a crate::perception::SeparableMap,
+    pub map: &'a M,
     /// Safe set (training positions, `S`, `r`).
     pub safe_set: &'a SafeSet,
-    /// Nominal circle.
-    pub circle: CircleReference,
+    /// Nominal reference.
+    pub reference: &'a dyn Reference,
     /// Rollout settings.
     pub settings: &'a RolloutSettings,
     /// Time step.
@@ -84,6 +90,15 @@ pub struct RolloutTrace {
     pub max_reference_step: f64,
     /// Realised `max_k dist(r_k)` including `r_{-1} = C xi_0`.
     pub max_reference_distance: f64,
+    /// Steps at which the map gave no measurement (module docs).
+    #[serde(default)]
+    pub perception_failures: usize,
+    /// First such step.
+    #[serde(default)]
+    pub first_failure_at: Option<usize>,
+    /// Failures by kind ([`crate::pipeline::PerceptionFailure::key`]).
+    #[serde(default)]
+    pub failure_reasons: FailureCounts,
 }
 
 impl RolloutTrace {
@@ -125,8 +140,8 @@ fn uniform2(rng: &mut ChaCha8Rng, a: f64) -> [f64; 2] {
 
 /// Runs rollout `index` of `controller` (a fresh copy with zero state). `gamma`: the level of
 /// the safe set checked at every step (`None`: not checked).
-pub fn run_rollout(
-    setup: &RolloutSetup<'_>,
+pub fn run_rollout<C: Camera, M: PerceptionMap<C::Image>>(
+    setup: &RolloutSetup<'_, C, M>,
     controller: &LoopController,
     gamma: Option<f64>,
     index: usize,
@@ -135,12 +150,13 @@ pub fn run_rollout(
     let steps = s.steps;
     let mut ctrl = controller.clone();
     ctrl.reset();
-    let mut perceiver = Perceiver::new(setup.camera, setup.map)?.with_separable(setup.separable);
+    let mut image = setup.camera.blank_image();
+    let mut scratch = setup.map.scratch();
+    let noisy = setup.camera.is_noisy();
     let mut rng = item_rng(setup.seed, index);
     let mut noise_rng = item_rng(setup.noise_seed, index);
     let d = uniform2(&mut rng, s.initial_position_perturbation);
     let o = uniform2(&mut rng, s.reference_offset);
-    let fov = setup.camera.config().fov;
     let data = setup.safe_set.data();
     let mut tr = RolloutTrace {
         index,
@@ -152,15 +168,19 @@ pub fn run_rollout(
         stopped_at: None,
         max_reference_step: 0.0,
         max_reference_distance: 0.0,
+        perception_failures: 0,
+        first_failure_at: None,
+        failure_reasons: FailureCounts::new(),
     };
-    let c0 = setup.circle.at(0);
+    let c0 = setup.reference.at(0);
     let n0 = uniform2(&mut rng, s.reference_noise);
     let mut r = [c0[0] + o[0] + n0[0], c0[1] + o[1] + n0[1]];
     let p0 = [r[0] + d[0], r[1] + d[1]];
     let mut x = [p0[0], 0.0, p0[1], 0.0];
     tr.max_reference_step = inf_dist(r, p0);
     tr.max_reference_distance = data.nearest(&p0)?.distance;
-    let (mut y, mut u) = ([0.0f64; 2], [0.0f64; 2]);
+    let mut u = [0.0f64; 2];
+    let mut last: Option<[f64; 2]> = None;
     for k in 0..steps {
         let pos = [x[0], x[2]];
         if !(pos[0].is_finite() && pos[1].is_finite()) || pos[0].abs().max(pos[1].abs()) > DIVERGED
@@ -168,8 +188,7 @@ pub fn run_rollout(
             tr.stopped_at = Some(k);
             break;
         }
-        let outside =
-            pos[0] < fov.x[0] || pos[0] > fov.x[1] || pos[1] < fov.y[0] || pos[1] > fov.y[1];
+        let outside = !setup.camera.in_view(&x);
         if outside && tr.left_view_at.is_none() {
             tr.left_view_at = Some(k);
             if s.stop_on_left_view {
@@ -178,7 +197,24 @@ pub fn run_rollout(
             }
         }
         tr.max_reference_distance = tr.max_reference_distance.max(data.nearest(&r)?.distance);
-        perceiver.perceive(pos, Some(&mut noise_rng), &mut y)?;
+        let nrng: Option<&mut dyn rand::Rng> = if noisy { Some(&mut noise_rng) } else { None };
+        setup.camera.capture(&x, nrng, &mut image)?;
+        let y = match setup.map.perceive(&image, &mut scratch)? {
+            Measurement::Estimate(y) => {
+                last = Some(y);
+                y
+            }
+            Measurement::Failed(f) => {
+                tr.perception_failures += 1;
+                tr.first_failure_at.get_or_insert(k);
+                *tr.failure_reasons.entry(f.key().to_string()).or_insert(0) += 1;
+                if s.failure_policy == FailurePolicy::Stop {
+                    tr.stopped_at = Some(k);
+                    break;
+                }
+                last.unwrap_or(r)
+            }
+        };
         tr.tracking.push(inf_dist(pos, r));
         tr.perception.push(inf_dist(y, pos));
         tr.distance.push(data.nearest(&pos)?.distance);
@@ -192,7 +228,7 @@ pub fn run_rollout(
             x[2] + setup.dt * x[3],
             x[3] + u[1],
         ];
-        let c = setup.circle.at(k + 1);
+        let c = setup.reference.at(k + 1);
         let nk = uniform2(&mut rng, s.reference_noise);
         let r_next = [c[0] + o[0] + nk[0], c[1] + o[1] + nk[1]];
         tr.max_reference_step = tr.max_reference_step.max(inf_dist(r_next, r));
@@ -212,8 +248,8 @@ pub fn run_rollout(
 }
 
 /// All rollouts of one controller, in parallel on the current rayon pool, in index order.
-pub fn run_rollouts(
-    setup: &RolloutSetup<'_>,
+pub fn run_rollouts<C: Camera, M: PerceptionMap<C::Image>>(
+    setup: &RolloutSetup<'_, C, M>,
     controller: &LoopController,
     gamma: Option<f64>,
     progress: &(dyn Fn() + Sync),

@@ -97,6 +97,16 @@ pub struct ControllerSummary {
     pub synthesis_seconds: f64,
     /// The certificate check (certified controllers only).
     pub certificate_check: Option<CertificateCheck>,
+    /// Steps, over all rollouts, at which the perception map gave no measurement (the loop then
+    /// applied the failure policy).
+    #[serde(default)]
+    pub perception_failures: usize,
+    /// Share of rollouts with at least one perception failure.
+    #[serde(default)]
+    pub perception_failure_share: Option<f64>,
+    /// Failures by kind, over all rollouts.
+    #[serde(default)]
+    pub failure_reasons: crate::pipeline::FailureCounts,
 }
 
 /// Type-7 quantile of a sorted, non-empty slice.
@@ -192,5 +202,16 @@ pub fn summarize_controller(
         phi_xe_l1: record.phi_xe_l1,
         synthesis_seconds: record.seconds,
         certificate_check: certificate_check(record, task, traces),
+        perception_failures: traces.iter().map(|t| t.perception_failures).sum(),
+        perception_failure_share: share(&|t| t.perception_failures > 0),
+        failure_reasons: {
+            let mut m = crate::pipeline::FailureCounts::new();
+            for t in traces {
+                for (k, v) in &t.failure_reasons {
+                    *m.entry(k.clone()).or_insert(0) += v;
+                }
+            }
+            m
+        },
     }
 }

@@ -290,12 +290,16 @@ fn leaving_the_field_of_view_is_recorded_not_fatal() {
             stop_on_left_view: stop,
             ..Default::default()
         };
+        let pixel_map = sightline_sim::perception::RidgePixelMap {
+            linear: map.clone(),
+            separable: sep.clone(),
+        };
+        let circle = sightline_vision::CircleReference::default();
         let setup = RolloutSetup {
             camera: &camera,
-            map: &map,
-            separable: &sep,
+            map: &pixel_map,
             safe_set: &safe,
-            circle: sightline_vision::CircleReference::default(),
+            reference: &circle,
             settings: &settings,
             dt: 0.1,
             seed: 1,

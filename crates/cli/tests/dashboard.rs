@@ -1,0 +1,179 @@
+//! `sightline reproduce dashboard --map oracle` through the real binary.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn bin() -> &'static str {
+    env!("CARGO_BIN_EXE_sightline")
+}
+
+const TINY: &str = r#"
+[camera]
+width = 32
+height = 24
+[training]
+trajectories = 2
+holdout_trajectories = 1
+steps = 210
+[error_model]
+radius = 0.3
+grid_points_per_axis = 3
+max_slope_points = 12
+test_points = 30
+[synthesis]
+horizon = 40
+[rollouts]
+count = 3
+steps = 40
+[output]
+contact_sheet_frames = 2
+contact_sheet_frame_width = 64
+"#;
+
+fn dashboard(cfg: &Path, out: &Path, extra: &[&str]) -> Output {
+    Command::new(bin())
+        .args(["reproduce", "dashboard", "--map", "oracle", "--config"])
+        .arg(cfg)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn tiny_oracle_run_writes_every_output_and_refuses_to_overwrite() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("tiny.toml");
+    std::fs::write(&cfg, TINY).unwrap();
+    let out = tmp.path().join("run");
+    let first = dashboard(&cfg, &out, &[]);
+    assert_eq!(first.status.code(), Some(0), "{}", stderr(&first));
+    for f in [
+        "manifest.json",
+        "results.json",
+        "summary.md",
+        "summary.json",
+        "error_profile.png",
+        "error_profile.svg",
+        "error_profile_points.csv",
+        "tracking_error.png",
+        "tracking_error.svg",
+        "tracking_error.csv",
+        "rollouts_robust_l1.csv",
+        "contact_sheet.png",
+    ] {
+        let p = out.join(f);
+        assert!(
+            p.metadata().map(|m| m.len() > 0).unwrap_or(false),
+            "missing {f}"
+        );
+    }
+    for e in std::fs::read_dir(&out).unwrap() {
+        let name = e.unwrap().file_name().to_string_lossy().into_owned();
+        assert!(!name.contains(".tmp"), "left over: {name}");
+    }
+    // The contact sheet is a PNG of two 64 x 48 frames side by side (plus 4-pixel gaps).
+    let png = std::fs::read(out.join("contact_sheet.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let w = u32::from_be_bytes(png[16..20].try_into().unwrap());
+    let h = u32::from_be_bytes(png[20..24].try_into().unwrap());
+    assert_eq!((w, h), (2 * 64 + 3 * 4, 48 + 2 * 4));
+    // results.json records the map and the failures (none for the oracle).
+    let res: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(res["data"]["map"], "oracle");
+    assert_eq!(res["data"]["source"], "rendered");
+    for c in res["controllers"].as_array().unwrap() {
+        assert_eq!(c["perception_failures"], 0);
+    }
+    // The manifest lists the contact sheet with its hash.
+    let man = std::fs::read_to_string(out.join("manifest.json")).unwrap();
+    assert!(man.contains("contact_sheet.png"));
+
+    // The same summary.json columns as `reproduce synthetic` (a small synthetic run).
+    let syn_cfg = tmp.path().join("syn.toml");
+    std::fs::write(
+        &syn_cfg,
+        "[rollouts]\ncount = 2\nsteps = 20\n[synthesis]\nhorizon = 40\n[error_model]\nradius = 0.3\ntest_points = 10\n",
+    )
+    .unwrap();
+    let syn_out = tmp.path().join("syn");
+    let syn = Command::new(bin())
+        .args(["reproduce", "synthetic", "--config"])
+        .arg(&syn_cfg)
+        .arg("--out")
+        .arg(&syn_out)
+        .output()
+        .unwrap();
+    assert_eq!(syn.status.code(), Some(0), "{}", stderr(&syn));
+    let cols = |dir: &Path| -> serde_json::Value {
+        let v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+        v["columns"].clone()
+    };
+    assert_eq!(cols(&out), cols(&syn_out));
+
+    // Refusal without --force (exit 2, results untouched), then --force.
+    let before = std::fs::read(out.join("manifest.json")).unwrap();
+    let again = dashboard(&cfg, &out, &[]);
+    assert_eq!(again.status.code(), Some(2));
+    assert!(stderr(&again).contains("--force"), "{}", stderr(&again));
+    assert_eq!(std::fs::read(out.join("manifest.json")).unwrap(), before);
+    let forced = dashboard(&cfg, &out, &["--force", "--rollouts", "2"]);
+    assert_eq!(forced.status.code(), Some(0), "{}", stderr(&forced));
+}
+
+/// Bad values exit 2 naming the field, before any work: no output directory is created.
+#[test]
+fn bad_config_values_exit_2_before_any_work() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cases = [
+        ("[map.oracle]\nslope = -0.5\n", "map.oracle.slope"),
+        ("[camera]\nview_band = 0.0\n", "camera.view_band"),
+        ("[camera]\nwidth = 0\n", "width"),
+        ("[rollouts]\ncount = 0\n", "rollouts.count"),
+        (
+            "[data]\nrecorded = \"/nonexistent/frames\"\n",
+            "data.recorded",
+        ),
+        ("[training]\nnot_a_key = 1\n", "not_a_key"),
+    ];
+    for (i, (text, field)) in cases.iter().enumerate() {
+        let cfg = tmp.path().join(format!("bad{i}.toml"));
+        std::fs::write(&cfg, text).unwrap();
+        let out = tmp.path().join(format!("never{i}"));
+        let o = dashboard(&cfg, &out, &[]);
+        assert_eq!(o.status.code(), Some(2), "{field}: {}", stderr(&o));
+        assert!(stderr(&o).contains(field), "{field}: {}", stderr(&o));
+        assert!(!out.exists(), "{field}: output written");
+    }
+    // An unknown map.
+    let out = tmp.path().join("never-map");
+    let o = Command::new(bin())
+        .args(["reproduce", "dashboard", "--map", "sonar", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("oracle"), "{}", stderr(&o));
+    assert!(!out.exists());
+    // --print-config round-trips through --config.
+    let printed = Command::new(bin())
+        .args(["reproduce", "dashboard", "--print-config"])
+        .output()
+        .unwrap();
+    assert_eq!(printed.status.code(), Some(0));
+    let cfg = tmp.path().join("printed.toml");
+    std::fs::write(&cfg, &printed.stdout).unwrap();
+    let again = Command::new(bin())
+        .args(["reproduce", "dashboard", "--print-config", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert_eq!(again.stdout, printed.stdout);
+}
