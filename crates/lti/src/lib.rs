@@ -16,6 +16,7 @@
 pub mod closed_loop;
 pub mod controller;
 pub mod error;
+pub mod infinite_horizon;
 pub mod lqg;
 pub mod matrix;
 pub mod models;
@@ -27,6 +28,9 @@ pub mod system;
 pub use closed_loop::{closed_loop, closed_loop_spectral_radius, h2_cost, ClosedLoop};
 pub use controller::{Controller, StateSpaceController};
 pub use error::LtiError;
+pub use infinite_horizon::{
+    closed_loop_norms, BoundedNorm, ClosedLoopNormError, InfiniteHorizonNorms, NormSettings,
+};
 pub use lqg::{kalman, lqg_current, lqg_predictor, lqr, EstimatorForm, Kalman, Lqg, Lqr};
 pub use matrix::Mat;
 pub use models::{double_integrator, tracking_error_form, InputScaling};

@@ -37,9 +37,39 @@ pub fn first_non_finite(m: &Mat) -> Option<(usize, usize, f64)> {
     None
 }
 
-/// Largest absolute entry (0 for an empty matrix).
+/// Largest absolute entry (0 for an empty matrix). NaN if any entry is NaN (`f64::max` would
+/// silently drop it), `+inf` if an entry is infinite: a non-finite entry never disappears.
 pub fn max_abs(m: &Mat) -> f64 {
-    m.iter().fold(0.0_f64, |acc, v| acc.max(v.abs()))
+    nan_max(m.iter().map(|v| v.abs()))
+}
+
+/// `max` of the values, propagating NaN (0 for an empty iterator): any NaN gives NaN.
+///
+/// `f64::max` returns the other operand when one is NaN, so a fold with it makes a NaN entry
+/// disappear; every norm helper of Sightline folds with this instead.
+pub fn nan_max(values: impl IntoIterator<Item = f64>) -> f64 {
+    values.into_iter().fold(0.0_f64, |acc, v| {
+        if acc.is_nan() || v.is_nan() {
+            f64::NAN
+        } else {
+            acc.max(v)
+        }
+    })
+}
+
+/// `value > limit`, with NaN counting as exceeding: the test a verification must use (a plain
+/// `value > limit` is `false` for NaN, so a NaN residual would pass).
+pub fn exceeds(value: f64, limit: f64) -> bool {
+    value.is_nan() || limit.is_nan() || value > limit
+}
+
+/// Two-argument `max` that propagates NaN.
+pub fn max_nan(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else {
+        a.max(b)
+    }
 }
 
 /// Block-diagonal matrix from blocks.
@@ -90,5 +120,28 @@ pub mod rows {
                 .map(|r| from_rows(r).ok_or_else(|| D::Error::custom("ragged matrix in list")))
                 .collect()
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Regression: `max_abs` used `f64::max`, which drops NaN (`0.max(NaN) = 0`).
+    #[test]
+    fn max_abs_propagates_non_finite_entries() {
+        let mut m = Mat::from_row_slice(2, 2, &[1.0, -3.0, 2.0, 0.5]);
+        assert_eq!(max_abs(&m), 3.0);
+        for pos in [(0, 0), (1, 1), (0, 1)] {
+            let mut x = m.clone();
+            x[pos] = f64::NAN;
+            assert!(max_abs(&x).is_nan(), "NaN at {pos:?} dropped");
+        }
+        m[(1, 0)] = f64::NEG_INFINITY;
+        assert_eq!(max_abs(&m), f64::INFINITY);
+        assert_eq!(max_abs(&Mat::zeros(0, 0)), 0.0);
+        assert!(nan_max([1.0, f64::NAN, 2.0]).is_nan());
+        assert!(max_nan(f64::NAN, 1.0).is_nan() && max_nan(1.0, f64::NAN).is_nan());
+        assert!(exceeds(f64::NAN, 1.0) && exceeds(2.0, 1.0) && !exceeds(1.0, 1.0));
     }
 }

@@ -1,46 +1,21 @@
 //! Atomic file writes and the run's output directory.
 //!
 //! Every file this crate writes is first written to a temporary sibling in the destination
-//! directory (`.NAME.tmp-PID-N.EXT`, same file system) and then renamed into place, so an
+//! directory (`.NAME.tmp-XXXXXX.EXT`, same file system) and then renamed into place by the
+//! project's one atomic writer, [`sightline_atomic`], so an
 //! interrupted run leaves each file either complete or absent, never truncated. The run's
 //! `manifest.json` is written last ([`crate::Manifest::write`]); its presence marks a complete run.
 
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::ReportError;
 
 /// File name of the run manifest inside an [`OutputDir`].
 pub const MANIFEST_FILE: &str = "manifest.json";
 
-/// Marker that every temporary file name contains (`.NAME.tmp-PID-N.EXT`).
-pub const TEMP_MARKER: &str = ".tmp-";
-
-static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
-
-/// The temporary sibling of `dest` used while writing it: `DIR/.NAME.tmp-PID-N.EXT`.
-///
-/// The extension of `dest` is kept (plotters picks the image encoder from it); `PID` and the
-/// per-process counter `N` keep concurrent writers apart.
-pub fn temp_sibling(dest: &Path) -> Result<PathBuf, ReportError> {
-    let stem = dest
-        .file_stem()
-        .and_then(|s| s.to_str())
-        .filter(|s| !s.is_empty())
-        .ok_or(ReportError::InvalidPath {
-            path: dest.to_path_buf(),
-            reason: "it has no (UTF-8) file name",
-        })?;
-    let n = TEMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-    let pid = std::process::id();
-    let name = match dest.extension().and_then(|e| e.to_str()) {
-        Some(ext) => format!(".{stem}{TEMP_MARKER}{pid}-{n}.{ext}"),
-        None => format!(".{stem}{TEMP_MARKER}{pid}-{n}"),
-    };
-    Ok(parent_dir(dest).join(name))
-}
+/// Marker that every temporary file name contains (`.NAME.tmp-XXXXXX.EXT`).
+pub use sightline_atomic::TEMP_MARKER;
 
 /// `STEM.EXT`: appends `.ext` to the whole stem (`fig.v2` becomes `fig.v2.png`).
 pub fn with_suffix(stem: &Path, ext: &str) -> Result<PathBuf, ReportError> {
@@ -56,62 +31,19 @@ pub fn with_suffix(stem: &Path, ext: &str) -> Result<PathBuf, ReportError> {
     Ok(PathBuf::from(s))
 }
 
-/// The directory `dest` lives in (`.` for a bare file name).
-fn parent_dir(dest: &Path) -> PathBuf {
-    match dest.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    }
-}
-
-/// Writes `bytes` to `path` atomically: temporary sibling, `fsync`, rename into place.
+/// Writes `bytes` to `path` atomically with the project's one atomic writer
+/// ([`sightline_atomic::write_atomic`]: temporary sibling, `fsync`, rename into place, the
+/// permissions the umask gives a new file).
 ///
 /// The destination directory must exist. On failure the temporary file is removed and `path` is
 /// left as it was.
 pub fn write_atomic(path: impl AsRef<Path>, bytes: &[u8]) -> Result<(), ReportError> {
     let path = path.as_ref();
-    let tmp = temp_sibling(path)?;
-    let written = (|| {
-        let mut f = fs::File::create(&tmp).map_err(ReportError::io("create", &tmp))?;
-        f.write_all(bytes).map_err(ReportError::io("write", &tmp))?;
-        f.sync_all().map_err(ReportError::io("sync", &tmp))?;
-        Ok(())
-    })();
-    if let Err(e) = written {
-        // Best effort: the temporary may not even exist; the original error is what matters.
-        let _ = fs::remove_file(&tmp);
-        return Err(e);
-    }
-    commit_temp(&tmp, path)
+    sightline_atomic::write_atomic(path, bytes).map_err(ReportError::io("write atomically", path))
 }
 
-/// Renames a finished temporary file into place (removing it if the rename fails) and syncs the
-/// directory entry on Unix.
-pub(crate) fn commit_temp(tmp: &Path, dest: &Path) -> Result<(), ReportError> {
-    if let Err(source) = fs::rename(tmp, dest) {
-        let _ = fs::remove_file(tmp);
-        return Err(ReportError::Io {
-            op: "rename temporary file onto",
-            path: dest.to_path_buf(),
-            source,
-        });
-    }
-    sync_dir(&parent_dir(dest))
-}
-
-#[cfg(unix)]
-fn sync_dir(dir: &Path) -> Result<(), ReportError> {
-    fs::File::open(dir)
-        .and_then(|d| d.sync_all())
-        .map_err(ReportError::io("sync directory", dir))
-}
-
-#[cfg(not(unix))]
-fn sync_dir(_dir: &Path) -> Result<(), ReportError> {
-    Ok(())
-}
-
-/// Runs `render` on a temporary sibling of `dest`, then syncs it and renames it into place.
+/// Runs `render` on a temporary sibling of `dest` (same extension), then syncs it and renames
+/// it into place ([`sightline_atomic::render_atomic_map`]).
 ///
 /// Used for writers (such as the plotters bitmap backend) that insist on writing a path
 /// themselves. If `render` fails the temporary file is removed.
@@ -119,17 +51,15 @@ pub(crate) fn render_atomic<F>(dest: &Path, render: F) -> Result<(), ReportError
 where
     F: FnOnce(&Path) -> Result<(), ReportError>,
 {
-    let tmp = temp_sibling(dest)?;
-    let done = render(&tmp).and_then(|()| {
-        fs::File::open(&tmp)
-            .and_then(|f| f.sync_all())
-            .map_err(ReportError::io("sync", &tmp))
-    });
-    if let Err(e) = done {
-        let _ = fs::remove_file(&tmp);
-        return Err(e);
-    }
-    commit_temp(&tmp, dest)
+    sightline_atomic::render_atomic_map(
+        dest,
+        |source| ReportError::Io {
+            op: "write atomically",
+            path: dest.to_path_buf(),
+            source,
+        },
+        render,
+    )
 }
 
 /// The directory that receives one run's results.
@@ -209,18 +139,5 @@ mod tests {
         .unwrap_err();
         assert!(matches!(e, ReportError::Plot { .. }));
         assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
-    }
-
-    #[test]
-    fn temp_sibling_keeps_directory_and_extension() {
-        let t = temp_sibling(Path::new("out/fig3.png")).unwrap();
-        assert_eq!(t.parent(), Some(Path::new("out")));
-        assert_eq!(t.extension().and_then(|e| e.to_str()), Some("png"));
-        let name = t.file_name().unwrap().to_str().unwrap();
-        assert!(
-            name.starts_with(".fig3") && name.contains(TEMP_MARKER),
-            "{name}"
-        );
-        assert!(temp_sibling(Path::new("/")).is_err());
     }
 }

@@ -249,8 +249,8 @@ impl RobustProblem {
         )
     }
 
-    /// `[I 0] Phi_xe` and `[I 0] Phi_xw H`, with `[I 0]` the tracked states.
-    fn blocks(&self) -> (Block, Block) {
+    /// The program's blocks `[I 0] Phi_xe` and `[I 0] Phi_xw H`, with `[I 0]` the tracked states.
+    pub fn blocks(&self) -> (Block, Block) {
         let (n, m, p) = (self.system.n(), self.system.m(), self.system.p());
         let sel = self.selection();
         let mut left = Mat::zeros(sel.nrows(), n + m);
@@ -320,6 +320,28 @@ impl RobustProblem {
             constant: c * self.task.r_ref + self.model.r0,
             bound: gamma,
         }
+    }
+
+    /// `gamma_min`, the smallest `gamma` for which the `gamma` row can hold together with the
+    /// robustness row: the linear-fractional program
+    /// `min (c Delta_ref ||T|| + c r_ref + R0) / (1 - S ||[I 0] Phi_xe||)` subject to the
+    /// robustness row, solved exactly as one LP ([`sightline_sls::minimize_ratio`]). The first
+    /// step of [`robust_synthesis`].
+    pub fn gamma_min(&self) -> Result<sightline_sls::synthesis::RatioSolution, RobustError> {
+        let (xe, trk) = self.blocks();
+        let c = self.closeness_coefficient();
+        let numerator = [(c * self.task.delta_ref, trk)];
+        let denominator = [(self.model.slope, xe)];
+        let robustness = self.robustness_constraint();
+        Ok(minimize_ratio(
+            &self.system,
+            self.horizon,
+            self.feedthrough,
+            (&numerator, c * self.task.r_ref + self.model.r0),
+            (1.0, &denominator),
+            std::slice::from_ref(&robustness),
+            &self.solver,
+        )?)
     }
 
     /// The convex program at fixed `gamma`.
@@ -506,20 +528,7 @@ pub fn robust_synthesis(problem: &RobustProblem) -> Result<RobustSynthesis, Robu
     };
 
     // 1. gamma_min as a linear-fractional program.
-    let (xe, trk) = problem.blocks();
-    let c = problem.closeness_coefficient();
-    let numerator = [(c * problem.task.delta_ref, trk.clone())];
-    let denominator = [(problem.model.slope, xe.clone())];
-    let robustness = problem.robustness_constraint();
-    let gm = minimize_ratio(
-        &problem.system,
-        problem.horizon,
-        problem.feedthrough,
-        (&numerator, c * problem.task.r_ref + problem.model.r0),
-        (1.0, &denominator),
-        std::slice::from_ref(&robustness),
-        &problem.solver,
-    )?;
+    let gm = problem.gamma_min()?;
     out.solves += 1;
     if !gm.status.has_solution() || !gm.value.is_finite() {
         out.status = gm.status;
@@ -775,15 +784,27 @@ fn diagnose(problem: &RobustProblem, solves: &mut usize) -> Result<String, Robus
 /// away from the training data.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NominalDesign {
-    /// Its FIR system response (for LQG: the closed-loop impulse responses truncated at
-    /// `horizon`, whose tail is reported in `truncation_tail`).
-    pub response: FirResponse,
+    /// How the design ended: the verified solver status for nominal L1 (`optimal` only when the
+    /// solve succeeded and passed the post-solve verification), `optimal` for the Riccati LQG.
+    pub status: SynthesisStatus,
+    /// Its FIR system response (`None` when the nominal L1 program was not solved; for LQG: the
+    /// closed-loop impulse responses truncated at `horizon`, for display and simulation only:
+    /// the certificate uses [`NominalDesign::infinite_norms`]).
+    pub response: Option<FirResponse>,
     /// The state-space controller (LQG), when the design has one.
     pub state_space: Option<sightline_lti::StateSpaceController>,
-    /// The design's objective value: the L1 norm, or the steady-state LQG cost.
+    /// The design's objective value: the L1 norm, or the steady-state LQG cost (`NaN` when not
+    /// solved).
     pub objective: f64,
-    /// Theorem 4.1 for this controller under the problem's error model.
-    pub certificate: Certificate,
+    /// Theorem 4.1 for this controller under the problem's error model; `None` when there is
+    /// no response, or (LQG) when no proven infinite-horizon norm could be computed (see
+    /// `diagnosis`).
+    pub certificate: Option<Certificate>,
+    /// LQG: the infinite-horizon norms of the closed loop with their proven tail bounds
+    /// ([`sightline_lti::closed_loop_norms`]); the certificate uses their upper bounds.
+    pub infinite_norms: Option<sightline_lti::InfiniteHorizonNorms>,
+    /// Why there is no response or no certificate.
+    pub diagnosis: Option<String>,
     /// Process-noise regularisation added for LQG (see [`nominal_lqg`]).
     pub regularization: f64,
     /// Largest entry of the last tap of the truncated response (LQG only; 0 for FIR designs).
@@ -792,8 +813,24 @@ pub struct NominalDesign {
     pub seconds: f64,
 }
 
+impl NominalDesign {
+    /// The certificate's norms: `||[I 0] Phi_xe||_L1` and `||[I 0] Phi_xw H||_L1`, over the
+    /// infinite horizon (upper bounds) for LQG, of the FIR response otherwise.
+    pub fn certificate_norms(&self, problem: &RobustProblem) -> Option<RobustNorms> {
+        match (&self.infinite_norms, &self.response) {
+            (Some(n), _) => Some(RobustNorms {
+                phi_xe_l1: n.phi_xe_tracked.upper,
+                phi_xw_h_tracking_l1: n.phi_xw_h_tracked.upper,
+            }),
+            (None, Some(r)) if self.state_space.is_none() => Some(problem.norms(r)),
+            _ => None,
+        }
+    }
+}
+
 /// Nominal L1: minimise `||diag(Q^1/2, R^1/2) Phi diag(Delta_ref H, eps_e I)||_L1` without the
-/// robustness constraints.
+/// robustness constraints. The solver's verified status is returned as is: a program that was
+/// not solved gives `response = None` with the status and the synthesis layer's diagnosis.
 pub fn nominal_l1(problem: &RobustProblem, eps_e: f64) -> Result<NominalDesign, RobustError> {
     let t0 = Instant::now();
     if !(eps_e.is_finite() && eps_e >= 0.0) {
@@ -807,16 +844,34 @@ pub fn nominal_l1(problem: &RobustProblem, eps_e: f64) -> Result<NominalDesign, 
         vec![],
     )?;
     let s = synthesize(&sp, &problem.solver)?;
-    let response = s.response.ok_or(RobustError::InvalidParameter {
-        name: "horizon",
-        value: problem.horizon as f64,
-        expected: "a horizon for which the nominal L1 program is solvable",
-    })?;
+    let response = if s.status.has_solution() {
+        s.response
+    } else {
+        None
+    };
+    let certificate = match &response {
+        Some(r) => Some(problem.certificate(r)?),
+        None => None,
+    };
     Ok(NominalDesign {
-        certificate: problem.certificate(&response)?,
+        status: s.status,
+        certificate,
+        diagnosis: s.diagnosis.or_else(|| {
+            response.is_none().then(|| {
+                format!(
+                    "the nominal L1 program ended with status {} and no response",
+                    s.status
+                )
+            })
+        }),
         response,
         state_space: None,
-        objective: s.objective,
+        objective: if s.status.has_solution() {
+            s.objective
+        } else {
+            f64::NAN
+        },
+        infinite_norms: None,
         regularization: 0.0,
         truncation_tail: 0.0,
         seconds: t0.elapsed().as_secs_f64(),
@@ -898,9 +953,42 @@ pub fn nominal_lqg(problem: &RobustProblem, eps_e: f64) -> Result<NominalDesign,
                 .iter()
                 .map(|v| sightline_lti::matrix::max_abs(&v[problem.horizon]))
                 .fold(0.0, f64::max);
+                // The closed loop is IIR: certify with infinite-horizon norms (proven tail
+                // bound), never with the truncated response.
+                let settings = sightline_lti::NormSettings {
+                    tracking_states: problem.task.tracking_states.clone(),
+                    ..sightline_lti::NormSettings::default()
+                };
+                let (infinite_norms, certificate, diagnosis) =
+                    match sightline_lti::closed_loop_norms(sys, &ctrl, &settings) {
+                        Ok(nrm) => {
+                            let cert = certify(&CertificateInputs {
+                                slope: problem.model.slope,
+                                r0: problem.model.r0,
+                                radius: problem.model.radius,
+                                phi_xe_l1: nrm.phi_xe_tracked.upper,
+                                closeness: NominalCloseness::Tracking {
+                                    delta_ref: problem.task.delta_ref,
+                                    r_ref: problem.task.r_ref,
+                                    phi_xw_h_tracking_l1: nrm.phi_xw_h_tracked.upper,
+                                },
+                            })?;
+                            (Some(nrm), Some(cert), None)
+                        }
+                        Err(e) => (
+                            None,
+                            None,
+                            Some(format!(
+                                "not certified: no proven infinite-horizon norm: {e}"
+                            )),
+                        ),
+                    };
                 return Ok(NominalDesign {
-                    certificate: problem.certificate(&response)?,
-                    response,
+                    status: SynthesisStatus::Optimal,
+                    certificate,
+                    infinite_norms,
+                    diagnosis,
+                    response: Some(response),
                     state_space: Some(ctrl),
                     objective: cost,
                     regularization: reg,

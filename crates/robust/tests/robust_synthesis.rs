@@ -209,8 +209,10 @@ fn nominal_designs_solve_and_are_stable() {
     // objective at gamma = R0 can only be lower than the robust optimum at any gamma >= R0.
     let l1 = nominal_l1(&p, 0.05).unwrap();
     let robust = robust_synthesis(&p).unwrap();
+    assert_eq!(l1.status, SynthesisStatus::Optimal);
     assert!(l1.objective <= robust.objective.unwrap());
-    assert!(l1.response.achievability_residuals(&p.system).max() < 1e-7);
+    let l1r = l1.response.as_ref().unwrap();
+    assert!(l1r.achievability_residuals(&p.system).max() < 1e-7);
     // Nominal LQG: the Kalman DARE needs regularisation on this plant (H = -C^T), and the
     // closed loop is stable (the cost is finite only then) with a decayed truncated response.
     let lqg = nominal_lqg(&p, 0.05).unwrap();
@@ -220,9 +222,8 @@ fn nominal_designs_solve_and_are_stable() {
     let rho = sightline_lti::closed_loop::closed_loop_spectral_radius(&p.system, ctrl).unwrap();
     assert!(rho < 1.0);
     // The LQG responses are exact impulse responses of a realisable loop: achievable.
-    assert!(
-        lqg.response.achievability_residuals(&p.system).max() < 1e-9 + lqg.truncation_tail * 10.0
-    );
+    let lr = lqg.response.as_ref().unwrap();
+    assert!(lr.achievability_residuals(&p.system).max() < 1e-9 + lqg.truncation_tail * 10.0);
     assert!(nominal_lqg(&p, 0.0).is_err());
 }
 

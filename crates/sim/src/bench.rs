@@ -22,8 +22,8 @@ use crate::controllers::LoopController;
 use crate::data::train_perception;
 use crate::error::{invalid, SimError};
 use crate::error_model::{robust_problem, task_bounds};
-use crate::fir::FastFirController;
 use crate::perception::Perceiver;
+use sightline_sls::fast_fir::FastFirController;
 
 /// Settings of [`bench_closed_loop`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -134,7 +134,15 @@ pub fn bench_closed_loop(settings: &BenchSettings) -> Result<StepsPerSecond, Sim
     };
     let problem = robust_problem(&cfg, model, &task, RobustObjective::L1)?;
     let design = nominal_l1(&problem, r0.max(1e-6))?;
-    let fast = FastFirController::new(&design.response)?;
+    let response = design.response.as_ref().ok_or_else(|| SimError::Stage {
+        stage: "bench",
+        message: format!(
+            "the nominal L1 design was not solved (status {}): {}",
+            design.status,
+            design.diagnosis.clone().unwrap_or_default()
+        ),
+    })?;
+    let fast = FastFirController::new(response)?;
     let ctrl = LoopController::Fir(Box::new(fast.clone()));
     let circle = cfg.reference.to_circle();
     let dt = cfg.training.dt;
@@ -199,7 +207,7 @@ pub fn bench_closed_loop(settings: &BenchSettings) -> Result<StepsPerSecond, Sim
     };
     let mut f = fast;
     let (fast_fir_per_second, a1) = time_ctrl(&mut f);
-    let mut g = FirController::new(&design.response);
+    let mut g = FirController::new(response);
     let (fir_controller_per_second, a2) = time_ctrl(&mut g);
     std::hint::black_box((acc, a1, a2));
     Ok(StepsPerSecond {

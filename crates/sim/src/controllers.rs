@@ -10,7 +10,10 @@
 //!
 //! `eps_e = R0` by default: the nominal designs assume the map is as accurate everywhere as on
 //! its training data. Each controller gets the certificate of Theorem 4.1 for its response under
-//! the error model `(S, R0, r)` (for nominal LQG: its closed-loop response truncated at `T`).
+//! the error model `(S, R0, r)`. Nominal LQG is not FIR: its certificate uses the closed loop's
+//! infinite-horizon norms with a proven tail bound ([`sightline_lti::closed_loop_norms`]), never
+//! the response truncated at `T` (which is kept for display only). Every design carries the
+//! verified status of its own solve (nominal L1: the synthesis status, not `optimal` by default).
 
 use serde::{Deserialize, Serialize};
 use sightline_lti::{Controller, StateSpaceController};
@@ -23,9 +26,9 @@ use sightline_sls::{FirResponse, SynthesisStatus};
 use crate::config::SyntheticConfig;
 use crate::error::SimError;
 use crate::error_model::{
-    gamma_cap, position_certificate, robust_problem, tracked_phi_xe_l1, ErrorModelStage,
+    position_certificate, robust_problem, tracked_phi_xe_l1, ErrorModelStage,
 };
-use crate::fir::{ChannelStructure, FastFirController};
+use sightline_sls::fast_fir::{ChannelStructure, FastFirController};
 
 /// The four designs, in report order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -188,10 +191,8 @@ pub fn design(
             } else {
                 em.model
             };
-            let mut design_problem = robust_problem(cfg, model, &em.task, objective)?;
-            // The optimum lies below gamma_cap (see there); the small factor keeps the cap
-            // strictly above gamma_min.
-            design_problem.search.gamma_max = gamma_cap(model, &em.task).map(|g| g * (1.0 + 1e-3));
+            // The search is capped at the robust crate's gamma_cap (RobustProblem::gamma_cap).
+            let design_problem = robust_problem(cfg, model, &em.task, objective)?;
             let mut s = robust_synthesis(&design_problem)?;
             if let Some(r) = &s.response {
                 s.certificate = Some(position_certificate(&problem, r)?);
@@ -225,62 +226,68 @@ pub fn design(
                 response: s.response,
             })
         }
-        ControllerKind::NominalL1 => {
-            let d = nominal_l1(&problem, eps_e)?;
-            let (c, st) = fir(&d.response)?;
-            Ok(Design {
-                kind,
-                record: DesignRecord {
-                    kind,
-                    status: SynthesisStatus::Optimal,
-                    objective: Some(d.objective),
-                    gamma_searched: None,
-                    gamma_min: None,
-                    phi_xe_l1: Some(tracked_phi_xe_l1(&problem, &d.response)),
-                    phi_xe_full_l1: Some(d.response.phi_xe_l1()),
-                    search: Vec::new(),
-                    solves: None,
-                    certificate: Some(position_certificate(&problem, &d.response)?),
-                    eps_e: Some(eps_e),
-                    structure: Some(st),
-                    diagnosis: None,
-                    seconds: d.seconds,
-                },
-                controller: Some(c),
-                response: Some(d.response),
-            })
-        }
-        ControllerKind::NominalLqg => {
-            let d = nominal_lqg(&problem, eps_e)?;
-            let ctrl = match d.state_space.clone() {
-                Some(c) => LoopController::StateSpace(c),
-                None => fir(&d.response)?.0,
+        ControllerKind::NominalL1 | ControllerKind::NominalLqg => {
+            let d = if kind == ControllerKind::NominalL1 {
+                nominal_l1(&problem, eps_e)?
+            } else {
+                nominal_lqg(&problem, eps_e)?
             };
+            let (controller, structure) = match (&d.state_space, &d.response) {
+                (Some(c), _) => (Some(LoopController::StateSpace(c.clone())), None),
+                (None, Some(r)) => {
+                    let (c, st) = fir(r)?;
+                    (Some(c), Some(st))
+                }
+                (None, None) => (None, None),
+            };
+            // The certificate's norms: FIR norms of the L1 response, proven infinite-horizon
+            // upper bounds for LQG (its truncated response is for display only).
+            let norms = d.certificate_norms(&problem);
+            let full_l1 = match (&d.infinite_norms, &d.response) {
+                (Some(n), _) => Some(n.phi_xe.upper),
+                (None, Some(r)) => Some(r.phi_xe_l1()),
+                _ => None,
+            };
+            let mut diagnosis = d.diagnosis.clone();
+            if d.regularization > 0.0 {
+                let tail = match &d.infinite_norms {
+                    Some(n) => format!(
+                        "certified with infinite-horizon norms summed to N = {} (proven tail bound {:.1e}; the response kept for display is truncated at T with last-tap entries up to {:.3e})",
+                        n.horizon,
+                        n.phi_xe_tracked.tail_bound.max(n.phi_xw_h_tracked.tail_bound),
+                        d.truncation_tail
+                    ),
+                    None => String::new(),
+                };
+                let reg = format!(
+                    "Kalman process noise regularised by {:.3e} I (H = -C^T does not excite the velocities); {tail}",
+                    d.regularization
+                );
+                diagnosis = Some(match diagnosis {
+                    Some(m) => format!("{reg}; {m}"),
+                    None => reg,
+                });
+            }
             Ok(Design {
                 kind,
                 record: DesignRecord {
                     kind,
-                    status: SynthesisStatus::Optimal,
-                    objective: Some(d.objective),
+                    status: d.status,
+                    objective: d.objective.is_finite().then_some(d.objective),
                     gamma_searched: None,
                     gamma_min: None,
-                    phi_xe_l1: Some(tracked_phi_xe_l1(&problem, &d.response)),
-                    phi_xe_full_l1: Some(d.response.phi_xe_l1()),
+                    phi_xe_l1: norms.map(|n| n.phi_xe_l1),
+                    phi_xe_full_l1: full_l1,
                     search: Vec::new(),
                     solves: None,
-                    certificate: Some(position_certificate(&problem, &d.response)?),
+                    certificate: d.certificate.clone(),
                     eps_e: Some(eps_e),
-                    structure: None,
-                    diagnosis: (d.regularization > 0.0).then(|| {
-                        format!(
-                            "Kalman process noise regularised by {:.3e} I (H = -C^T does not excite the velocities); response truncated at T with tail {:.3e}",
-                            d.regularization, d.truncation_tail
-                        )
-                    }),
+                    structure,
+                    diagnosis,
                     seconds: d.seconds,
                 },
-                controller: Some(ctrl),
-                response: Some(d.response),
+                controller,
+                response: d.response,
             })
         }
     }

@@ -35,8 +35,7 @@ use sightline_robust::{
     bin_profile, estimate_slope, Certificate, ErrorDataset, ErrorOracle, Norm, ProfileBin,
     ProfilePoint, SafeSet, SamplingScheme, SlopeEstimate,
 };
-use sightline_sls::problem::Block;
-use sightline_sls::{minimize_ratio, FirResponse, SolverSettings, SynthesisStatus};
+use sightline_sls::{FirResponse, SolverSettings, SynthesisStatus};
 use sightline_vision::{BlurryCircleCamera, CircleReference, LinearMap};
 
 use crate::config::SyntheticConfig;
@@ -237,24 +236,6 @@ pub fn robust_problem(
     })
 }
 
-/// A `gamma` above which the robust program's `gamma` row is implied by its robustness row
-/// (`None` when `S > 1` or `r_ref = 0`, where this bound is not derived):
-/// `gamma_cap = r (1 + R0 / r_ref)`.
-///
-/// With `S <= 1` (`c = 1`), `X = ||[I 0] Phi_xe||`, `T = ||[I 0] Phi_xw H||`, the robustness row
-/// times `r` reads `(S r + R0) X + Delta_ref T + r_ref <= r`, so
-/// `Delta_ref T + r_ref + R0 + gamma S X <= r + R0 (1 - X) + S X (gamma - r)`, which is `<= gamma`
-/// when `R0 <= (gamma - r)(1 - S X)`; the robustness row also gives `1 - S X >= r_ref / r`, so
-/// every `gamma >= gamma_cap` will do. Above `gamma_cap` the feasible set no longer grows while
-/// `||Z(gamma)||` (L1 or squared H2) does not decrease (its `e`-columns scale with `gamma`), so
-/// the optimum over `gamma` lies in `[gamma_min, gamma_cap]`. When `R0` is tiny the optimum sits
-/// at this kink (`gamma ~ r`); capping the search there saves its upward grid.
-pub fn gamma_cap(model: ErrorModel, task: &TaskBounds) -> Option<f64> {
-    (model.slope <= 1.0 && task.r_ref > 0.0)
-        .then(|| model.radius * (1.0 + model.r0 / task.r_ref))
-        .filter(|g| g.is_finite())
-}
-
 /// Conic solver settings of every solve.
 pub fn solver_settings(cfg: &SyntheticConfig) -> SolverSettings {
     SolverSettings {
@@ -262,19 +243,6 @@ pub fn solver_settings(cfg: &SyntheticConfig) -> SolverSettings {
         iterative_refinement: cfg.synthesis.iterative_refinement,
         ..SolverSettings::default()
     }
-}
-
-/// `[I 0] Phi_xe` with `[I 0]` the problem's tracking selection (the positions): the block the
-/// robust program constrains (`sightline_robust::synthesis`, module docs).
-pub fn tracked_phi_xe_block(problem: &RobustProblem) -> Block {
-    let sys = &problem.system;
-    let (n, m, p) = (sys.n(), sys.m(), sys.p());
-    let sel = problem.selection();
-    let mut left = Mat::zeros(sel.nrows(), n + m);
-    left.view_mut((0, 0), (sel.nrows(), n)).copy_from(&sel);
-    let mut right = Mat::zeros(n + p, p);
-    right.view_mut((n, 0), (p, p)).fill_with_identity();
-    Block::new("phi_xe", left, right)
 }
 
 /// `||[I 0] Phi_xe||_L1`: the position rows of the perception-error response, the norm
@@ -293,27 +261,11 @@ pub fn position_certificate(
     Ok(problem.certificate(r)?)
 }
 
-/// `gamma_min` of the robust program:
-/// `min (c Delta_ref ||T|| + c r_ref + R0) / (1 - S ||[I 0] Phi_xe||)` subject to the robustness
-/// row (`c = max(1, S)`), exactly as in `robust_synthesis`.
+/// `gamma_min` of the robust program, the smallest `gamma` its two rows admit: the robust
+/// crate's [`RobustProblem::gamma_min`] (one exact linear-fractional solve, the same one
+/// `robust_synthesis` starts with), as `(status, value when solved)`.
 pub fn gamma_min(problem: &RobustProblem) -> Result<(SynthesisStatus, Option<f64>), SimError> {
-    let sys = &problem.system;
-    let (m, p) = (sys.m(), sys.p());
-    let xe = tracked_phi_xe_block(problem);
-    let trk = Block::phi_xw_h(&problem.selection(), sys.h(), m, p);
-    let c = problem.closeness_coefficient();
-    let numerator = [(c * problem.task.delta_ref, trk)];
-    let denominator = [(problem.model.slope, xe)];
-    let rob = problem.robustness_constraint();
-    let sol = minimize_ratio(
-        sys,
-        problem.horizon,
-        problem.feedthrough,
-        (&numerator, c * problem.task.r_ref + problem.model.r0),
-        (1.0, &denominator),
-        std::slice::from_ref(&rob),
-        &problem.solver,
-    )?;
+    let sol = problem.gamma_min()?;
     let v = (sol.status.has_solution() && sol.value.is_finite()).then_some(sol.value);
     Ok((sol.status, v))
 }
@@ -487,7 +439,6 @@ fn uniform_fov_points(cfg: &SyntheticConfig, count: usize) -> Vec<Vec<f64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::RngExt;
 
     fn task(r_ref: f64, delta_ref: f64) -> TaskBounds {
         TaskBounds {
@@ -497,76 +448,6 @@ mod tests {
             delta_ref,
             r_ref,
         }
-    }
-
-    /// The claim of `gamma_cap`: every `(X, T) >= 0` meeting the robustness row (with
-    /// `S X < 1`) meets the `gamma` row at `gamma = gamma_cap`. Checked on random models and
-    /// random points of the robustness region (drawn on and inside its boundary), with the rows
-    /// written out from the robust crate's module docs. Tolerance `1e-12` (relative to `gamma`):
-    /// rounding of a handful of products of numbers `<= 10`.
-    #[test]
-    fn gamma_row_is_implied_by_the_robustness_row_above_gamma_cap() {
-        let mut rng = ChaCha8Rng::seed_from_u64(7);
-        let mut on_boundary_tight = 0.0f64;
-        for _ in 0..20_000 {
-            let slope = rng.random_range(0.0..=1.0);
-            let r0 = 10f64.powf(rng.random_range(-8.0..0.0));
-            let radius = rng.random_range(0.05..2.0);
-            let r_ref = rng.random_range(1e-3..radius);
-            let delta_ref = rng.random_range(0.0..0.1);
-            let model = ErrorModel { slope, r0, radius };
-            let t = task(r_ref, delta_ref);
-            let g = gamma_cap(model, &t).expect("S <= 1, r_ref > 0");
-            // A point of the robustness region: X in [0, X_max], T from the remaining budget.
-            let budget = 1.0 - r_ref / radius;
-            let x = rng.random_range(0.0..=1.0) * budget / (slope + r0 / radius);
-            let rest = budget - (slope + r0 / radius) * x;
-            let trk = if delta_ref > 0.0 {
-                rng.random_range(0.0..=1.0) * rest * radius / delta_ref
-            } else {
-                0.0
-            };
-            let lhs_rob = (slope + r0 / radius) * x + delta_ref / radius * trk + r_ref / radius;
-            assert!(lhs_rob <= 1.0 + 1e-12);
-            // The gamma row with c = max(1, S) = 1.
-            let lhs_gamma = delta_ref * trk + g * slope * x + r_ref + r0;
-            assert!(
-                lhs_gamma <= g * (1.0 + 1e-12),
-                "gamma row violated at gamma_cap = {g}: {lhs_gamma} (S {slope}, R0 {r0}, r {radius}, r_ref {r_ref}, X {x}, T {trk})"
-            );
-            on_boundary_tight = on_boundary_tight.max(lhs_gamma / g);
-        }
-        // The cap is not vacuous: some sampled points come close to the gamma row.
-        assert!(
-            on_boundary_tight > 0.99,
-            "closest approach {on_boundary_tight}"
-        );
-    }
-
-    /// Just below `r`, the `gamma` row is not implied (a point on the robustness boundary with
-    /// `X = 0` needs `gamma >= r_ref + Delta_ref T + R0 = r + R0`): the cap cannot be lowered to
-    /// `r`. And no cap is claimed when `S > 1` or `r_ref = 0`.
-    #[test]
-    fn gamma_cap_is_not_below_r_and_absent_outside_its_derivation() {
-        let model = ErrorModel {
-            slope: 0.5,
-            r0: 1e-3,
-            radius: 0.3,
-        };
-        let t = task(0.05, 0.01);
-        let g = gamma_cap(model, &t).unwrap();
-        // X = 0, T on the robustness boundary: Delta_ref T + r_ref = r.
-        let lhs_at_x0 = model.radius + model.r0;
-        assert!(g >= lhs_at_x0, "cap {g} below the needed {lhs_at_x0}");
-        assert!(gamma_cap(
-            ErrorModel {
-                slope: 1.5,
-                ..model
-            },
-            &t
-        )
-        .is_none());
-        assert!(gamma_cap(model, &task(0.0, 0.01)).is_none());
     }
 
     /// The program on the position rows does not depend on the velocity scale `s` (config docs):
@@ -598,7 +479,9 @@ mod tests {
         assert!((n1 - n2).abs() <= 1e-6 * n1, "nominal L1 {n1} vs {n2}");
         // gamma_min lies between the gamma row's constant (`r_ref + R0`, all norms zero) and
         // gamma_cap (where the gamma row is implied by the robustness row).
-        let cap = gamma_cap(model, &t).unwrap();
+        let cap = robust_problem(&SyntheticConfig::default(), model, &t, RobustObjective::L1)
+            .unwrap()
+            .gamma_cap();
         assert!(
             g1 >= t.r_ref + model.r0 && g1 <= cap,
             "gamma_min {g1}, cap {cap}"

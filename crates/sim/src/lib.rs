@@ -26,7 +26,11 @@ pub mod controllers;
 pub mod data;
 pub mod error;
 pub mod error_model;
-pub mod fir;
+/// The fast FIR step, which lives with the realisation in [`sightline_sls::fast_fir`];
+/// re-exported here so `sightline_sim::fir::*` keeps working.
+pub mod fir {
+    pub use sightline_sls::fast_fir::*;
+}
 pub mod perception;
 mod progress;
 pub mod report;

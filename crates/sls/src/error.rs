@@ -47,7 +47,9 @@ pub enum SynthesisStatus {
     /// Solved to reduced accuracy (the solver's `AlmostSolved`), or the post-solve verification
     /// found residuals above tolerance.
     Inaccurate,
-    /// No system response satisfies the constraints (certificate of infeasibility found).
+    /// No system response satisfies the constraints: the solver's certificate of infeasibility
+    /// was checked independently from the problem data (`A'y ~ 0`, `b'y < 0`, `y` in the dual
+    /// cone; see the `farkas` module).
     Infeasible,
     /// The objective is unbounded below (cannot happen for norm objectives; kept for completeness).
     Unbounded,
@@ -57,6 +59,11 @@ pub enum SynthesisStatus {
     TimeLimit,
     /// The solver stopped on a numerical error or lack of progress.
     NumericalError,
+    /// The solver reported (near) infeasibility, but the independent check of its Farkas
+    /// certificate (recomputed from the problem data, see the `farkas` module) failed, also after
+    /// a retry at higher accuracy: the problem was not solved, and it is *not* known to be
+    /// infeasible.
+    NotSolved,
 }
 
 impl SynthesisStatus {
@@ -78,6 +85,7 @@ impl SynthesisStatus {
             Self::IterationLimit => "iteration_limit",
             Self::TimeLimit => "time_limit",
             Self::NumericalError => "numerical_error",
+            Self::NotSolved => "not_solved",
         }
     }
 }
@@ -86,4 +94,60 @@ impl std::fmt::Display for SynthesisStatus {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.as_str())
     }
+}
+
+/// Why the post-solve verification rejected a response (recomputed from the response alone).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+#[non_exhaustive]
+pub enum VerificationFailure {
+    /// A response entry is NaN or infinite.
+    #[error("{response}[{tap}][{row}][{col}] = {value} is not finite")]
+    NonFiniteResponse {
+        /// Which response (`phi_xw`, `phi_xe`, `phi_uw`, `phi_ue`).
+        response: String,
+        /// Tap (delay).
+        tap: usize,
+        /// Row of the entry.
+        row: usize,
+        /// Column of the entry.
+        col: usize,
+        /// The value.
+        value: f64,
+    },
+    /// A recomputed quantity (residual, objective, constraint norm) is not finite.
+    #[error("the recomputed {what} is {value}, not finite")]
+    NonFiniteValue {
+        /// What was recomputed.
+        what: String,
+        /// Its value.
+        value: f64,
+    },
+    /// The response violates achievability beyond the tolerance.
+    #[error(
+        "the response violates achievability by {residual:.3e} (> {tolerance:.1e}); try a shorter \
+         horizon or a looser tolerance"
+    )]
+    Achievability {
+        /// Largest recomputed residual.
+        residual: f64,
+        /// The tolerance (relative tolerance times the response's scale).
+        tolerance: f64,
+    },
+    /// A norm constraint is violated beyond the tolerance.
+    #[error("constraint '{name}' is violated after the solve: {lhs:.6e} > {bound:.6e}")]
+    Constraint {
+        /// The constraint's name.
+        name: String,
+        /// Recomputed left-hand side.
+        lhs: f64,
+        /// Its bound.
+        bound: f64,
+    },
+    /// The response does not have the problem's shape (taps, dimensions).
+    #[error("the response does not fit the problem: {detail}")]
+    Shape {
+        /// What differs.
+        detail: String,
+    },
 }

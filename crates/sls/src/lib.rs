@@ -12,7 +12,9 @@
 //! * [`problem`] — blocks, objectives and constraints as values;
 //! * [`synthesis`] — [`synthesize`] and [`minimize_ratio`], with post-solve verification;
 //! * [`realize`] — controllers from responses: the FIR interconnection run step by step, and an
-//!   explicit state-space realisation.
+//!   explicit state-space realisation; [`fast_fir`] — the same FIR step, fast (scalar channels,
+//!   contiguous histories), used by the simulations;
+//! * [`farkas`] — the independent check of an infeasibility verdict.
 //!
 //! ```
 //! use sightline_lti::Mat;
@@ -30,6 +32,8 @@
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod farkas;
+pub mod fast_fir;
 pub mod norms;
 pub mod problem;
 mod program;
@@ -38,6 +42,9 @@ pub mod response;
 mod structure;
 pub mod synthesis;
 
-pub use error::{SlsError, SynthesisStatus};
+pub use error::{SlsError, SynthesisStatus, VerificationFailure};
+pub use fast_fir::{ChannelStructure, FastFirController};
 pub use response::{AchievabilityResiduals, FirResponse};
-pub use synthesis::{minimize_ratio, synthesize, SolverSettings, Synthesis};
+pub use synthesis::{
+    minimize_ratio, synthesize, verify_response, SolverSettings, Synthesis, Verification,
+};

@@ -8,8 +8,11 @@
 //!   different (smaller) quantity than [`l1`]; it is offered for diagnostics only;
 //! * [`h2`] / [`h2_squared`] — `sqrt(sum_t ||F(t)||_F^2)` and its square.
 //!
-//! Empty tap lists have norm zero. All taps must have the same shape.
+//! Empty tap lists have norm zero. All taps must have the same shape. A NaN entry makes every
+//! norm NaN and an infinite one makes it infinite: a non-finite value never disappears (the
+//! maxima fold with [`sightline_lti::matrix::nan_max`], not `f64::max`, which drops NaN).
 
+use sightline_lti::matrix::nan_max;
 use sightline_lti::Mat;
 
 /// `max_i sum_t sum_j |F(t)_ij|` (induced `l_inf -> l_inf` norm of the FIR operator).
@@ -25,7 +28,7 @@ pub fn l1(taps: &[Mat]) -> f64 {
             }
         }
     }
-    rows.into_iter().fold(0.0, f64::max)
+    nan_max(rows)
 }
 
 /// Row sums `sum_t sum_j |F(t)_ij|` for each row `i` (the quantities [`l1`] maximises over).
@@ -46,13 +49,9 @@ pub fn l1_row_sums(taps: &[Mat]) -> Vec<f64> {
 
 /// `max_t ||F(t)||_{inf->inf}` — the largest per-tap maximum absolute row sum. Not the L1 norm.
 pub fn peak_tap_inf(taps: &[Mat]) -> f64 {
-    taps.iter()
-        .map(|f| {
-            (0..f.nrows())
-                .map(|i| (0..f.ncols()).map(|j| f[(i, j)].abs()).sum::<f64>())
-                .fold(0.0, f64::max)
-        })
-        .fold(0.0, f64::max)
+    nan_max(taps.iter().map(|f| {
+        nan_max((0..f.nrows()).map(|i| (0..f.ncols()).map(|j| f[(i, j)].abs()).sum::<f64>()))
+    }))
 }
 
 /// `sum_t ||F(t)||_F^2`, the squared H2 norm.
@@ -91,6 +90,26 @@ mod tests {
         assert_eq!(h2_squared(&taps), 31.25);
         assert!((h2(&taps) - 31.25_f64.sqrt()).abs() < 1e-15);
         assert_eq!(l1(&[]), 0.0);
+    }
+
+    /// Regression: `l1` and `peak_tap_inf` folded with `f64::max`, so a NaN row sum vanished.
+    #[test]
+    fn non_finite_entries_propagate_to_every_norm() {
+        let taps = vec![
+            m(&[&[1.0, -2.0], &[0.0, 3.0]]),
+            m(&[&[-1.0, 0.0], &[4.0, 0.5]]),
+        ];
+        for (t, i, j) in [(0, 0, 0), (1, 0, 1), (1, 1, 1)] {
+            let mut x = taps.clone();
+            x[t][(i, j)] = f64::NAN;
+            assert!(l1(&x).is_nan(), "l1 dropped NaN at {t},{i},{j}");
+            assert!(peak_tap_inf(&x).is_nan());
+            assert!(h2(&x).is_nan());
+            assert!(l1_row_sums(&x)[i].is_nan());
+            x[t][(i, j)] = f64::INFINITY;
+            assert_eq!(l1(&x), f64::INFINITY);
+            assert_eq!(peak_tap_inf(&x), f64::INFINITY);
+        }
     }
 
     #[test]

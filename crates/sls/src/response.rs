@@ -61,13 +61,15 @@ pub struct AchievabilityResiduals {
 }
 
 impl AchievabilityResiduals {
-    /// The largest of all residuals.
+    /// The largest of all residuals (NaN if any is NaN).
     pub fn max(&self) -> f64 {
-        self.row_xw
-            .max(self.row_xe)
-            .max(self.col_xw)
-            .max(self.col_uw)
-            .max(self.structural)
+        sightline_lti::matrix::nan_max([
+            self.row_xw,
+            self.row_xe,
+            self.col_xw,
+            self.col_uw,
+            self.structural,
+        ])
     }
 }
 
@@ -126,6 +128,23 @@ impl FirResponse {
         self.phi_xw.iter().map(|f| f * h).collect()
     }
 
+    /// The first non-finite entry of any response, as `(response, tap, row, col, value)`.
+    pub fn first_non_finite(&self) -> Option<(&'static str, usize, usize, usize, f64)> {
+        for (name, taps) in [
+            ("phi_xw", &self.phi_xw),
+            ("phi_xe", &self.phi_xe),
+            ("phi_uw", &self.phi_uw),
+            ("phi_ue", &self.phi_ue),
+        ] {
+            for (t, f) in taps.iter().enumerate() {
+                if let Some((i, j, v)) = sightline_lti::matrix::first_non_finite(f) {
+                    return Some((name, t, i, j, v));
+                }
+            }
+        }
+        None
+    }
+
     /// `||Phi_xe||_L1`.
     pub fn phi_xe_l1(&self) -> f64 {
         norms::l1(&self.phi_xe)
@@ -145,34 +164,40 @@ impl FirResponse {
             }
         };
         let mx = sightline_lti::matrix::max_abs;
+        let mxn = sightline_lti::matrix::max_nan;
         let mut r = AchievabilityResiduals {
             row_xw: mx(&(&self.phi_xw[1] - Mat::identity(n, n))),
             row_xe: mx(&(&self.phi_xe[1] - b * d)),
             col_xw: mx(&(&self.phi_xw[1] - Mat::identity(n, n))),
             col_uw: mx(&(&self.phi_uw[1] - d * c)),
-            structural: mx(&self.phi_xw[0])
-                .max(mx(&self.phi_xe[0]))
-                .max(mx(&self.phi_uw[0])),
+            structural: mxn(
+                mxn(mx(&self.phi_xw[0]), mx(&self.phi_xe[0])),
+                mx(&self.phi_uw[0]),
+            ),
         };
         if !self.feedthrough {
-            r.structural = r.structural.max(mx(d));
+            r.structural = mxn(r.structural, mx(d));
         }
         for t in 1..=t_max {
             let xw1 = next(&self.phi_xw, t + 1);
             let xe1 = next(&self.phi_xe, t + 1);
             let uw1 = next(&self.phi_uw, t + 1);
-            r.row_xw = r
-                .row_xw
-                .max(mx(&(&xw1 - a * &self.phi_xw[t] - b * &self.phi_uw[t])));
-            r.row_xe = r
-                .row_xe
-                .max(mx(&(&xe1 - a * &self.phi_xe[t] - b * &self.phi_ue[t])));
-            r.col_xw = r
-                .col_xw
-                .max(mx(&(&xw1 - &self.phi_xw[t] * a - &self.phi_xe[t] * c)));
-            r.col_uw = r
-                .col_uw
-                .max(mx(&(&uw1 - &self.phi_uw[t] * a - &self.phi_ue[t] * c)));
+            r.row_xw = mxn(
+                r.row_xw,
+                mx(&(&xw1 - a * &self.phi_xw[t] - b * &self.phi_uw[t])),
+            );
+            r.row_xe = mxn(
+                r.row_xe,
+                mx(&(&xe1 - a * &self.phi_xe[t] - b * &self.phi_ue[t])),
+            );
+            r.col_xw = mxn(
+                r.col_xw,
+                mx(&(&xw1 - &self.phi_xw[t] * a - &self.phi_xe[t] * c)),
+            );
+            r.col_uw = mxn(
+                r.col_uw,
+                mx(&(&uw1 - &self.phi_uw[t] * a - &self.phi_ue[t] * c)),
+            );
         }
         r
     }

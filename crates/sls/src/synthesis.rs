@@ -20,7 +20,8 @@
 //! `min (sum a_k ||B_k|| + a_0) / (b_0 - sum b_k ||B_k||)` by the Charnes–Cooper transformation
 //! (one LP), which is how the robust program finds its smallest feasible `gamma`.
 
-use crate::error::{SlsError, SynthesisStatus};
+use crate::error::{SlsError, SynthesisStatus, VerificationFailure};
+use crate::farkas::{self, FarkasCheck};
 use crate::norms;
 use crate::problem::{Block, NormConstraint, Objective, SynthesisProblem};
 use crate::program::{self, EpigraphRow, Program, ProgramObjective};
@@ -30,6 +31,7 @@ use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 use serde::{Deserialize, Serialize};
+use sightline_lti::matrix::exceeds;
 use sightline_lti::StateSpace;
 use std::time::Instant;
 
@@ -54,6 +56,11 @@ pub struct SolverSettings {
     pub exploit_structure: bool,
     /// Print Clarabel's iteration log to stdout. Default: false.
     pub verbose: bool,
+    /// An infeasibility verdict is believed only if the solver's Farkas certificate, projected
+    /// onto the dual cone and scaled to `b'y = -1`, has `||A'y||_inf` at most this (then every
+    /// feasible point would need `||x||_1 >= 1 / farkas_tolerance`; see the `farkas` module).
+    /// Default: 1e-7.
+    pub farkas_tolerance: f64,
 }
 
 impl Default for SolverSettings {
@@ -66,6 +73,7 @@ impl Default for SolverSettings {
             iterative_refinement: false,
             exploit_structure: true,
             verbose: false,
+            farkas_tolerance: 1e-7,
         }
     }
 }
@@ -136,6 +144,14 @@ pub struct Synthesis {
     pub constraints: Vec<ConstraintReport>,
     /// Why the problem is infeasible or not solved, and what to change.
     pub diagnosis: Option<String>,
+    /// Why the post-solve verification rejected the solver's response, as a type (`None` when it
+    /// passed or there was no response).
+    #[serde(default)]
+    pub verification: Option<VerificationFailure>,
+    /// The independent check of the solver's infeasibility certificate, when the solver
+    /// reported (near) infeasibility (see [`crate::farkas`]).
+    #[serde(default)]
+    pub infeasibility: Option<FarkasCheck>,
     /// Solver diagnostics.
     pub diagnostics: SolveDiagnostics,
 }
@@ -161,6 +177,23 @@ struct RawSolve {
     status: SynthesisStatus,
     response: Option<FirResponse>,
     diagnostics: SolveDiagnostics,
+    /// Clarabel said `AlmostPrimalInfeasible` (reduced accuracy).
+    almost_infeasible: bool,
+    /// The recomputed Farkas certificate of an infeasibility verdict.
+    farkas: Option<FarkasCheck>,
+}
+
+/// The status of an infeasibility verdict after its independent check: `Infeasible` only with
+/// a verified Farkas certificate, `NotSolved` otherwise. Other statuses pass through.
+pub(crate) fn checked_status(
+    status: SynthesisStatus,
+    farkas: Option<&FarkasCheck>,
+) -> SynthesisStatus {
+    match (status, farkas) {
+        (SynthesisStatus::Infeasible, Some(f)) if f.verified => SynthesisStatus::Infeasible,
+        (SynthesisStatus::Infeasible, _) => SynthesisStatus::NotSolved,
+        (s, _) => s,
+    }
 }
 
 /// Deduplicating list of L1 norms used by a program.
@@ -189,6 +222,7 @@ fn solve_once(
     prog: &Program,
     settings: &SolverSettings,
     refine: bool,
+    tol: f64,
 ) -> Result<RawSolve, SlsError> {
     let t0 = Instant::now();
     let data = program::build(sys, horizon, feedthrough, prog);
@@ -197,7 +231,6 @@ fn solve_once(
         SupportedConeT::ZeroConeT(data.n_eq),
         SupportedConeT::NonnegativeConeT(data.n_ineq),
     ];
-    let tol = settings.tolerance;
     let csettings = DefaultSettingsBuilder::default()
         .verbose(settings.verbose)
         .max_iter(settings.max_iter)
@@ -205,6 +238,8 @@ fn solve_once(
         .tol_feas(tol)
         .tol_gap_abs(tol)
         .tol_gap_rel(tol)
+        .tol_infeas_abs(tol.min(1e-8))
+        .tol_infeas_rel(tol.min(1e-8))
         .max_threads(1)
         .iterative_refinement_enable(refine)
         .build()
@@ -213,7 +248,21 @@ fn solve_once(
         .map_err(|e| SlsError::Solver(format!("{e:?}")))?;
     solver.solve();
     let sol = &solver.solution;
-    let status = map_status(sol.status);
+    let almost_infeasible = sol.status == SolverStatus::AlmostPrimalInfeasible;
+    let farkas = matches!(
+        sol.status,
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
+    )
+    .then(|| {
+        farkas::check(
+            &data.a,
+            &data.b,
+            data.n_eq,
+            &sol.z,
+            settings.farkas_tolerance,
+        )
+    });
+    let status = checked_status(map_status(sol.status), farkas.as_ref());
     let scale = match data.sigma {
         Some(s) => sol.x[s],
         None => 1.0,
@@ -245,6 +294,8 @@ fn solve_once(
         status,
         response,
         diagnostics,
+        almost_infeasible,
+        farkas,
     })
 }
 
@@ -269,6 +320,7 @@ fn solve_program(
         prog,
         settings,
         settings.iterative_refinement,
+        settings.tolerance,
     )?;
     let accumulate = |raw: &mut RawSolve, next: RawSolve| {
         let d = &raw.diagnostics;
@@ -280,22 +332,56 @@ fn solve_program(
         raw.diagnostics.iterations += iters;
         raw.diagnostics.attempts += attempts;
     };
-    if raw.status != SynthesisStatus::Optimal
+    // A verified infeasibility is final. An unverified or reduced-accuracy one is retried at
+    // 100x tighter tolerances with refinement (it may be a numerical artefact); anything else
+    // that is not `Solved` is retried with refinement.
+    let unverified_infeasible = raw.almost_infeasible || raw.status == SynthesisStatus::NotSolved;
+    if unverified_infeasible {
+        let tight = (settings.tolerance * 1e-2).max(1e-14);
+        let mut next = solve_once(sys, horizon, feedthrough, prog, settings, true, tight)?;
+        // A verified (reduced-accuracy) infeasibility is kept when the retry ends worse.
+        if raw.status == SynthesisStatus::Infeasible
+            && !(next.status.has_solution() || next.status == SynthesisStatus::Infeasible)
+        {
+            std::mem::swap(&mut raw, &mut next);
+        }
+        accumulate(&mut raw, next);
+    } else if raw.status != SynthesisStatus::Optimal
         && raw.status != SynthesisStatus::Infeasible
         && !settings.iterative_refinement
     {
-        let next = solve_once(sys, horizon, feedthrough, prog, settings, true)?;
+        let next = solve_once(
+            sys,
+            horizon,
+            feedthrough,
+            prog,
+            settings,
+            true,
+            settings.tolerance,
+        )?;
         accumulate(&mut raw, next);
     }
     let bad_residual = |raw: &RawSolve| {
         raw.response.as_ref().is_some_and(|r| {
-            r.achievability_residuals(sys).max() > settings.verify_tolerance * response_scale(r)
+            // Negated `<=`: a NaN residual counts as bad.
+            exceeds(
+                r.achievability_residuals(sys).max(),
+                settings.verify_tolerance * response_scale(r),
+            )
         })
     };
     if !prog.redundant && bad_residual(&raw) {
         let mut full = prog.clone();
         full.redundant = true;
-        let next = solve_once(sys, horizon, feedthrough, &full, settings, true)?;
+        let next = solve_once(
+            sys,
+            horizon,
+            feedthrough,
+            &full,
+            settings,
+            true,
+            settings.tolerance,
+        )?;
         accumulate(&mut raw, next);
     }
     Ok(raw)
@@ -342,18 +428,153 @@ fn solve_structured(
     solve_program(sys, horizon, feedthrough, prog, settings)
 }
 
-/// Relative size used by the verification (`max(1, max |Phi|)`).
+/// Relative size used by the verification (`max(1, max |Phi|)`; NaN if any entry is NaN).
 fn response_scale(r: &FirResponse) -> f64 {
     let mx = sightline_lti::matrix::max_abs;
-    let mut s: f64 = 1.0;
-    for t in 0..=r.horizon {
-        s = s
-            .max(mx(&r.phi_xw[t]))
-            .max(mx(&r.phi_xe[t]))
-            .max(mx(&r.phi_uw[t]))
-            .max(mx(&r.phi_ue[t]));
+    sightline_lti::matrix::nan_max(
+        std::iter::once(1.0).chain(
+            [&r.phi_xw, &r.phi_xe, &r.phi_uw, &r.phi_ue]
+                .into_iter()
+                .flat_map(|taps| taps.iter().map(mx)),
+        ),
+    )
+}
+
+/// Everything the post-solve verification recomputes from a response, and its verdict.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Verification {
+    /// Achievability residuals (NaN when the response does not fit the problem's shape).
+    pub residuals: AchievabilityResiduals,
+    /// The objective.
+    pub objective: f64,
+    /// Every constraint.
+    pub constraints: Vec<ConstraintReport>,
+    /// The first failed check (`None`: the response passes).
+    pub failure: Option<VerificationFailure>,
+}
+
+/// Check that `r` has the taps and shapes of a response of `problem` (no check reads out of
+/// bounds afterwards).
+fn check_shape(problem: &SynthesisProblem, r: &FirResponse) -> Result<(), VerificationFailure> {
+    let sys = &problem.system;
+    let (n, m, p) = (sys.n(), sys.m(), sys.p());
+    if r.horizon != problem.horizon || r.feedthrough != problem.feedthrough {
+        return Err(VerificationFailure::Shape {
+            detail: format!(
+                "horizon {} / feedthrough {}, the problem has horizon {} / feedthrough {}",
+                r.horizon, r.feedthrough, problem.horizon, problem.feedthrough
+            ),
+        });
     }
-    s
+    for (name, taps, rows, cols) in [
+        ("phi_xw", &r.phi_xw, n, n),
+        ("phi_xe", &r.phi_xe, n, p),
+        ("phi_uw", &r.phi_uw, m, n),
+        ("phi_ue", &r.phi_ue, m, p),
+    ] {
+        if taps.len() != problem.horizon + 1 {
+            return Err(VerificationFailure::Shape {
+                detail: format!(
+                    "{name} has {} taps, expected T + 1 = {}",
+                    taps.len(),
+                    problem.horizon + 1
+                ),
+            });
+        }
+        if let Some((t, f)) = taps
+            .iter()
+            .enumerate()
+            .find(|(_, f)| f.nrows() != rows || f.ncols() != cols)
+        {
+            return Err(VerificationFailure::Shape {
+                detail: format!(
+                    "{name}[{t}] is {}x{}, expected {rows}x{cols}",
+                    f.nrows(),
+                    f.ncols()
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The post-solve verification of a response against a problem, **from the response alone**:
+/// its shape, finiteness of every entry, the achievability residuals (relative to
+/// `max(1, max |Phi|)`), the objective and every constraint. Any non-finite entry or recomputed
+/// value fails it ([`VerificationFailure::NonFiniteResponse`] / [`VerificationFailure::NonFiniteValue`]).
+/// [`synthesize`] runs it after every solve; it can equally check a response read from a file.
+pub fn verify_response(
+    problem: &SynthesisProblem,
+    r: &FirResponse,
+    settings: &SolverSettings,
+) -> Verification {
+    let nan_res = AchievabilityResiduals {
+        row_xw: f64::NAN,
+        row_xe: f64::NAN,
+        col_xw: f64::NAN,
+        col_uw: f64::NAN,
+        structural: f64::NAN,
+    };
+    if let Err(f) = check_shape(problem, r) {
+        return Verification {
+            residuals: nan_res,
+            objective: f64::NAN,
+            constraints: Vec::new(),
+            failure: Some(f),
+        };
+    }
+    let residuals = r.achievability_residuals(&problem.system);
+    let objective = evaluate_objective(&problem.objective, r);
+    let constraints: Vec<ConstraintReport> = problem
+        .constraints
+        .iter()
+        .map(|c| evaluate_constraint(c, r))
+        .collect();
+    let failure = (|| {
+        if let Some((response, tap, row, col, value)) = r.first_non_finite() {
+            return Some(VerificationFailure::NonFiniteResponse {
+                response: response.into(),
+                tap,
+                row,
+                col,
+                value,
+            });
+        }
+        let mut values = vec![
+            ("achievability residual", residuals.max()),
+            ("objective", objective),
+        ];
+        for c in &constraints {
+            values.push(("constraint left-hand side", c.lhs));
+        }
+        if let Some((what, value)) = values.into_iter().find(|(_, v)| !v.is_finite()) {
+            return Some(VerificationFailure::NonFiniteValue {
+                what: what.into(),
+                value,
+            });
+        }
+        let tol = settings.verify_tolerance * response_scale(r);
+        if exceeds(residuals.max(), tol) {
+            return Some(VerificationFailure::Achievability {
+                residual: residuals.max(),
+                tolerance: tol,
+            });
+        }
+        constraints.iter().find_map(|c| {
+            let slack_tol = settings.verify_tolerance * c.bound.abs().max(1.0);
+            exceeds(c.lhs, c.bound + slack_tol).then(|| VerificationFailure::Constraint {
+                name: c.name.clone(),
+                lhs: c.lhs,
+                bound: c.bound,
+            })
+        })
+    })();
+    Verification {
+        residuals,
+        objective,
+        constraints,
+        failure,
+    }
 }
 
 /// Recompute the objective of `obj` on a response.
@@ -386,10 +607,12 @@ pub fn evaluate_constraint(c: &NormConstraint, r: &FirResponse) -> ConstraintRep
     }
 }
 
-/// Verify a raw solve against the problem and fill the result.
+/// Verify a raw solve against the problem and fill the result: a failed check demotes the
+/// status (`inaccurate` for residuals or constraints above tolerance, `numerical_error` and no
+/// response for a non-finite or misshapen response).
 fn finish(
     problem: &SynthesisProblem,
-    raw: RawSolve,
+    mut raw: RawSolve,
     settings: &SolverSettings,
     t0: Instant,
 ) -> Synthesis {
@@ -398,34 +621,27 @@ fn finish(
     let mut objective = f64::NAN;
     let mut residuals = None;
     let mut constraints = Vec::new();
+    let mut verification = None;
     if let Some(r) = &raw.response {
-        let res = r.achievability_residuals(&problem.system);
-        objective = evaluate_objective(&problem.objective, r);
-        constraints = problem
-            .constraints
-            .iter()
-            .map(|c| evaluate_constraint(c, r))
-            .collect();
-        let scale = response_scale(r);
-        let tol = settings.verify_tolerance * scale;
-        if res.max() > tol {
-            status = SynthesisStatus::Inaccurate;
-            diagnosis = Some(format!(
-                "the solver's response violates achievability by {:.3e} (> {tol:.1e}); try a shorter horizon or a looser tolerance",
-                res.max()
-            ));
-        }
-        for c in &constraints {
-            let slack_tol = settings.verify_tolerance * c.bound.abs().max(1.0);
-            if c.lhs > c.bound + slack_tol {
-                status = SynthesisStatus::Inaccurate;
-                diagnosis = Some(format!(
-                    "constraint '{}' is violated after the solve: {:.6e} > {:.6e}",
-                    c.name, c.lhs, c.bound
-                ));
+        let v = verify_response(problem, r, settings);
+        objective = v.objective;
+        constraints = v.constraints;
+        residuals = Some(v.residuals);
+        if let Some(f) = v.failure {
+            diagnosis = Some(format!("post-solve verification failed: {f}"));
+            match f {
+                VerificationFailure::Achievability { .. }
+                | VerificationFailure::Constraint { .. } => {
+                    status = SynthesisStatus::Inaccurate;
+                }
+                _ => {
+                    status = SynthesisStatus::NumericalError;
+                    raw.response = None;
+                    objective = f64::NAN;
+                }
             }
+            verification = Some(f);
         }
-        residuals = Some(res);
     }
     let mut diagnostics = raw.diagnostics;
     diagnostics.total_seconds = t0.elapsed().as_secs_f64();
@@ -436,6 +652,8 @@ fn finish(
         residuals,
         constraints,
         diagnosis,
+        verification,
+        infeasibility: raw.farkas,
         diagnostics,
     }
 }
@@ -493,6 +711,14 @@ pub fn synthesize(
     let mut out = finish(problem, raw, settings, t0);
     if out.status == SynthesisStatus::Infeasible {
         out.diagnosis = Some(diagnose_infeasible(problem, settings)?);
+    } else if out.status == SynthesisStatus::NotSolved {
+        let f = out.infeasibility.as_ref();
+        out.diagnosis = Some(format!(
+            "the solver reported infeasibility, but its certificate does not check against the problem data (||A'y||_inf = {:.3e} with b'y = -1, tolerance {:.1e}; dual-cone violation {:.1e}), also after a retry at higher accuracy: not solved, and not known to be infeasible; try another horizon, rescale the problem, or loosen farkas_tolerance",
+            f.map_or(f64::NAN, |f| f.residual),
+            settings.farkas_tolerance,
+            f.map_or(f64::NAN, |f| f.cone_violation),
+        ));
     } else if !out.status.has_solution() && out.diagnosis.is_none() {
         out.diagnosis = Some(format!(
             "the solver stopped with status {} after {} iterations; raise max_iter or the time limit, or rescale the problem",
@@ -527,6 +753,13 @@ fn validate_settings(s: &SolverSettings) -> Result<(), SlsError> {
         if t.is_nan() || t <= 0.0 {
             return Err(bad("time_limit", t, "seconds > 0 (omit it for no limit)"));
         }
+    }
+    if !(s.farkas_tolerance.is_finite() && s.farkas_tolerance > 0.0) {
+        return Err(bad(
+            "farkas_tolerance",
+            s.farkas_tolerance,
+            "a finite number > 0, for example 1e-7",
+        ));
     }
     if s.max_iter == 0 {
         return Err(bad("max_iter", 0.0, "an integer >= 1"));
@@ -605,6 +838,9 @@ pub struct RatioSolution {
     pub value: f64,
     /// The minimiser.
     pub response: Option<FirResponse>,
+    /// Why the post-solve verification rejected the minimiser (`None`: it passed).
+    #[serde(default)]
+    pub verification: Option<VerificationFailure>,
     /// Solver diagnostics.
     pub diagnostics: SolveDiagnostics,
 }
@@ -675,9 +911,10 @@ pub fn minimize_ratio(
         redundant: false,
         mask: None,
     };
-    let raw = solve_structured(system, horizon, feedthrough, &prog, settings)?;
+    let mut raw = solve_structured(system, horizon, feedthrough, &prog, settings)?;
     let mut status = raw.status;
     let mut value = f64::NAN;
+    let mut verification = None;
     if let Some(r) = &raw.response {
         let num = evaluate_objective(&probe.objective, r);
         let den = denominator.0
@@ -687,16 +924,30 @@ pub fn minimize_ratio(
                 .map(|(c, b)| c * norms::l1(&r.block_taps(&b.left, &b.right)))
                 .sum::<f64>();
         value = if den > 0.0 { num / den } else { f64::INFINITY };
-        let res = r.achievability_residuals(system);
-        if res.max() > settings.verify_tolerance * response_scale(r) || den <= 0.0 {
-            status = SynthesisStatus::Inaccurate;
-        }
-        for c in constraints {
-            let rep = evaluate_constraint(c, r);
-            if rep.lhs > c.bound + settings.verify_tolerance * c.bound.abs().max(1.0) {
+        let v = verify_response(&probe, r, settings);
+        let failure = v.failure.or_else(|| {
+            (!num.is_finite() || den.is_nan()).then(|| VerificationFailure::NonFiniteValue {
+                what: "ratio numerator or denominator".into(),
+                value: if num.is_finite() { den } else { num },
+            })
+        });
+        match &failure {
+            Some(
+                VerificationFailure::Achievability { .. } | VerificationFailure::Constraint { .. },
+            ) => {
                 status = SynthesisStatus::Inaccurate;
             }
+            Some(_) => {
+                status = SynthesisStatus::NumericalError;
+                value = f64::NAN;
+            }
+            None if den.is_nan() || den <= 0.0 => status = SynthesisStatus::Inaccurate,
+            None => {}
         }
+        verification = failure;
+    }
+    if status == SynthesisStatus::NumericalError {
+        raw.response = None;
     }
     let mut diagnostics = raw.diagnostics;
     diagnostics.total_seconds = t0.elapsed().as_secs_f64();
@@ -704,6 +955,109 @@ pub fn minimize_ratio(
         status,
         value,
         response: raw.response,
+        verification,
         diagnostics,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::problem::Block;
+
+    /// The 2-D waypoint plant: no FIR response of horizon 1 exists (truly infeasible).
+    fn waypoint() -> StateSpace {
+        use sightline_lti::models::{double_integrator, tracking_error_form, InputScaling};
+        tracking_error_form(&double_integrator(2, 0.1, InputScaling::Unit).unwrap()).unwrap()
+    }
+
+    fn run_clarabel(data: &program::ConicData) -> (SolverStatus, Vec<f64>) {
+        let cones = [
+            SupportedConeT::ZeroConeT(data.n_eq),
+            SupportedConeT::NonnegativeConeT(data.n_ineq),
+        ];
+        let st = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .max_threads(1)
+            .build()
+            .unwrap();
+        let mut solver =
+            DefaultSolver::new(&data.p, &data.q, &data.a, &data.b, &cones, st).unwrap();
+        solver.solve();
+        (solver.solution.status, solver.solution.z.clone())
+    }
+
+    fn program_of(sys: &StateSpace, horizon: usize) -> (SynthesisProblem, program::ConicData) {
+        let (n, m, p) = (sys.n(), sys.m(), sys.p());
+        let problem = SynthesisProblem::new(
+            sys.clone(),
+            horizon,
+            false,
+            Objective::L1(Block::phi_xe(n, m, p)),
+            vec![],
+        )
+        .unwrap();
+        let data = program::build(sys, horizon, false, &to_program(&problem));
+        (problem, data)
+    }
+
+    /// A truly infeasible specification (horizon 1 for a plant that needs 4): Clarabel's
+    /// certificate passes the independent check, the status is `Infeasible`, and the check is
+    /// reported.
+    #[test]
+    fn true_infeasibility_passes_the_farkas_check() {
+        let sys = waypoint();
+        let (problem, data) = program_of(&sys, 1);
+        let (status, z) = run_clarabel(&data);
+        assert_eq!(status, SolverStatus::PrimalInfeasible);
+        let f = farkas::check(&data.a, &data.b, data.n_eq, &z, 1e-7);
+        assert!(f.verified, "{f:?}");
+        assert!(f.residual < 1e-9 && f.b_dot_y < 0.0, "{f:?}");
+        let s = synthesize(&problem, &SolverSettings::default()).unwrap();
+        assert_eq!(s.status, SynthesisStatus::Infeasible);
+        assert!(s.infeasibility.is_some_and(|f| f.verified));
+    }
+
+    /// A forged verdict: the true certificate perturbed by 1e-3 (relative) no longer has
+    /// `A'y ~ 0`; the check fails and the verdict becomes `NotSolved` (exit 4), not
+    /// `Infeasible` (exit 3). On the old code any infeasibility claim was `Infeasible`.
+    #[test]
+    fn forged_infeasibility_verdict_becomes_not_solved() {
+        let sys = waypoint();
+        let (_, data) = program_of(&sys, 1);
+        let (_, z) = run_clarabel(&data);
+        let zmax = z.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let forged: Vec<f64> = z
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + 1e-3 * zmax * ((i * 7919 % 13) as f64 / 13.0 - 0.5))
+            .collect();
+        let f = farkas::check(&data.a, &data.b, data.n_eq, &forged, 1e-7);
+        assert!(!f.verified, "{f:?}");
+        assert_eq!(
+            checked_status(SynthesisStatus::Infeasible, Some(&f)),
+            SynthesisStatus::NotSolved
+        );
+        assert_eq!(
+            checked_status(SynthesisStatus::Infeasible, None),
+            SynthesisStatus::NotSolved
+        );
+        // The certificate of a *feasible* program (horizon 6) is no certificate at all: the
+        // solver's z there is a dual solution with b'z > 0 or A'z != 0.
+        let (_, feasible) = program_of(&sys, 6);
+        let (status, zf) = run_clarabel(&feasible);
+        assert_eq!(status, SolverStatus::Solved);
+        let f = farkas::check(&feasible.a, &feasible.b, feasible.n_eq, &zf, 1e-7);
+        assert!(!f.verified, "{f:?}");
+        // And the identity on other statuses.
+        let ok = farkas::check(&data.a, &data.b, data.n_eq, &z, 1e-7);
+        assert_eq!(
+            checked_status(SynthesisStatus::Infeasible, Some(&ok)),
+            SynthesisStatus::Infeasible
+        );
+        assert_eq!(
+            checked_status(SynthesisStatus::Optimal, None),
+            SynthesisStatus::Optimal
+        );
+    }
 }

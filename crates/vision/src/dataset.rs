@@ -368,6 +368,18 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("data.npz");
         ds.save_npz(&path).unwrap();
+        // Regression (issue 7, item 8): the dataset was written with mode 0600 (tempfile's
+        // default); it must get the mode the umask gives a new file.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let reference = dir.path().join("reference");
+            std::fs::File::create(&reference).unwrap();
+            let mode =
+                |p: &std::path::Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+            assert_eq!(mode(&path), mode(&reference));
+            std::fs::remove_file(&reference).unwrap();
+        }
         // Overwrite in place: still one file, no temporaries left.
         ds.save_npz(&path).unwrap();
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);

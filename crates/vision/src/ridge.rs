@@ -968,6 +968,17 @@ mod tests {
         )
         .unwrap();
         map.save_json(&path).unwrap();
+        // Regression (issue 7, item 8): the map was written with mode 0600 (tempfile's default);
+        // it must get the mode the umask gives a new file, like every other output.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let reference = dir.path().join("reference");
+            std::fs::File::create(&reference).unwrap();
+            let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+            assert_eq!(mode(&path), mode(&reference));
+            std::fs::remove_file(&reference).unwrap();
+        }
         // Shortest round-trip formatting plus the float_roundtrip parser: exact (structural).
         assert_eq!(LinearMap::load_json(&path).unwrap(), map);
         // No temporary files left behind.

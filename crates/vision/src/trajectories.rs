@@ -42,15 +42,17 @@ pub const POSITION_DIM: usize = 2;
 
 /// `(A, B)` of the 2D double integrator with time step `dt`: block-diagonal, per axis
 /// `A = [[1, dt], [0, 1]]`, `B = [0; 1]` (the paper's `eq:double_int`), state `[p1, v1, p2, v2]`.
+/// The matrices are those of [`sightline_lti::double_integrator`] (two axes, unit input
+/// scaling): one definition of the plant for the whole project.
 pub fn double_integrator_2d(dt: f64) -> Result<(DMatrix<f64>, DMatrix<f64>), VisionError> {
     check_positive("double integrator dt", dt)?;
-    let mut a = DMatrix::identity(STATE_DIM, STATE_DIM);
-    a[(0, 1)] = dt;
-    a[(2, 3)] = dt;
-    let mut b = DMatrix::zeros(STATE_DIM, INPUT_DIM);
-    b[(1, 0)] = 1.0;
-    b[(3, 1)] = 1.0;
-    Ok((a, b))
+    let sys = sightline_lti::double_integrator(2, dt, sightline_lti::InputScaling::Unit).map_err(
+        |_| VisionError::NotPositive {
+            what: "double integrator dt",
+            value: dt,
+        },
+    )?;
+    Ok((sys.a().clone(), sys.b().clone()))
 }
 
 /// The sensing matrix `C` (2 x 4) extracting positions: `C x = [x_0, x_2]`.
@@ -209,7 +211,8 @@ fn validate_gain(gain: &DMatrix<f64>, dt: f64) -> Result<Gain, VisionError> {
     }
     let (a, b) = double_integrator_2d(dt)?;
     let closed = &a + &b * gain;
-    let rho = spectral_radius(&closed).unwrap_or(f64::INFINITY);
+    // sightline-lti's spectral radius (real Schur form); a failed iteration counts as unstable.
+    let rho = sightline_lti::spectral_radius(&closed).unwrap_or(f64::INFINITY);
     if rho.is_nan() || rho >= 1.0 {
         return Err(VisionError::UnstableGain {
             spectral_radius: rho,
@@ -222,18 +225,6 @@ fn validate_gain(gain: &DMatrix<f64>, dt: f64) -> Result<Gain, VisionError> {
         }
     }
     Ok(Gain(k))
-}
-
-/// Spectral radius via the real Schur form; `None` if the QR iteration does not converge.
-fn spectral_radius(m: &DMatrix<f64>) -> Option<f64> {
-    let schur = nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, 10_000)?;
-    Some(
-        schur
-            .complex_eigenvalues()
-            .iter()
-            .map(|c| c.re.hypot(c.im))
-            .fold(0.0, f64::max),
-    )
 }
 
 fn rollout(config: &TrajectoryConfig, gain: &Gain, rng: &mut ChaCha8Rng) -> Trajectory {

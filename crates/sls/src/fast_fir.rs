@@ -1,6 +1,6 @@
 //! A fast step of the SLS controller of an FIR response.
 //!
-//! Same recursion as `sightline_sls::realize::FirController` (tap `t` is the coefficient of
+//! Same recursion as [`crate::realize::FirController`] (tap `t` is the coefficient of
 //! `z^-t`; `beta_j = 0` for `j <= 0`, `y_j = 0` for `j < 0`):
 //!
 //! ```text
@@ -26,9 +26,9 @@
 //! differently ordered sum (tested).
 
 use sightline_lti::Controller;
-use sightline_sls::FirResponse;
 
-use crate::error::SimError;
+use crate::error::SlsError;
+use crate::response::FirResponse;
 
 /// One scalar FIR channel: `out[i] += sum_s taps[s] * hist_j[offset + s]`.
 #[derive(Debug, Clone)]
@@ -154,13 +154,13 @@ fn channels(
 impl FastFirController {
     /// The controller of `resp` with zero initial state. Errors when the response has fewer
     /// than `T + 1` taps in some block, or `T < 2`.
-    pub fn new(resp: &FirResponse) -> Result<Self, SimError> {
+    pub fn new(resp: &FirResponse) -> Result<Self, SlsError> {
         let (n, m, p, t) = (resp.n(), resp.m(), resp.p(), resp.horizon);
         if t < 2 {
-            return Err(SimError::DimensionMismatch {
-                what: "FIR horizon (at least 2)",
-                expected: 2,
-                got: t,
+            return Err(SlsError::InvalidParameter {
+                what: "FIR horizon".into(),
+                value: t as f64,
+                expected: "at least 2 for the fast FIR step".into(),
             });
         }
         for (what, len) in [
@@ -170,10 +170,11 @@ impl FastFirController {
             ("phi_ue taps", resp.phi_ue.len()),
         ] {
             if len != t + 1 {
-                return Err(SimError::DimensionMismatch {
-                    what,
-                    expected: t + 1,
-                    got: len,
+                return Err(SlsError::DimensionMismatch {
+                    what: what.into(),
+                    expected: format!("T + 1 = {} taps", t + 1),
+                    got_rows: len,
+                    got_cols: 0,
                 });
             }
         }
