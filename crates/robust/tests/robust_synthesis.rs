@@ -289,3 +289,50 @@ fn gamma_row_is_implied_at_and_above_gamma_cap() {
     assert!(r.gamma.unwrap() <= cap);
     assert!(r.search.iter().all(|s| s.gamma <= cap * (1.0 + 1e-12)));
 }
+
+/// Regression (issue 7, item 3): `nominal_l1` discarded the solver status, so a solve stopped by
+/// the iteration limit surfaced as an invalid-parameter error about the horizon (and an
+/// inaccurate response as a good one). The typed status is returned as is.
+#[test]
+fn nominal_l1_returns_the_solver_status() {
+    let mut p = problem(50, false, RobustObjective::L1);
+    p.solver.max_iter = 2;
+    let d = nominal_l1(&p, 0.05).expect("a solver outcome is not a bad-input error");
+    assert_eq!(d.status, SynthesisStatus::IterationLimit);
+    assert!(d.response.is_none() && d.certificate.is_none());
+    assert!(d.objective.is_nan());
+    assert!(d.diagnosis.is_some());
+    let ok = nominal_l1(&problem(50, false, RobustObjective::L1), 0.05).unwrap();
+    assert_eq!(ok.status, SynthesisStatus::Optimal);
+}
+
+/// Regression (issue 7, item 4): the nominal LQG certificate used the closed-loop response cut
+/// at `T`, whose tail is not small. It must use infinite-horizon norms: at least the norms of a
+/// truncation 40 times longer (computed here independently from the state-space loop), and
+/// within the stated tail tolerance of them.
+#[test]
+fn nominal_lqg_certificate_uses_infinite_horizon_norms() {
+    let mut p = problem(50, false, RobustObjective::L1);
+    p.task.tracking_states = Some(vec![0, 2]);
+    let d = nominal_lqg(&p, 0.05).unwrap();
+    let inf = d.infinite_norms.as_ref().expect("a stabilising LQG loop has proven norms");
+    let cert = d.certificate.as_ref().unwrap();
+    assert_eq!(cert.inputs.phi_xe_l1, inf.phi_xe_tracked.upper);
+    let ctrl = d.state_space.as_ref().unwrap();
+    let long = sightline_lti::closed_loop_responses(&p.system, ctrl, 40 * inf.horizon).unwrap();
+    let sel = Mat::from_fn(2, 4, |i, j| if j == 2 * i { 1.0 } else { 0.0 });
+    let xe: Vec<Mat> = long.phi_xe.iter().map(|f| &sel * f).collect();
+    let trk: Vec<Mat> = long.phi_xw.iter().map(|f| &sel * f * p.system.h()).collect();
+    let (xe_long, trk_long) = (sightline_sls::norms::l1(&xe), sightline_sls::norms::l1(&trk));
+    assert!(cert.inputs.phi_xe_l1 >= xe_long, "{} < {xe_long}", cert.inputs.phi_xe_l1);
+    assert!(cert.inputs.phi_xe_l1 - xe_long <= 1e-8 * xe_long.max(1.0));
+    assert!(inf.phi_xw_h_tracked.upper >= trk_long);
+    // The truncated response (T = 50) under-estimates the norm: the old certificate was too
+    // optimistic.
+    let short = d.response.as_ref().unwrap();
+    let xe_t: Vec<Mat> = short.phi_xe.iter().map(|f| &sel * f).collect();
+    assert!(
+        sightline_sls::norms::l1(&xe_t) < xe_long - 1e-6,
+        "the T = 50 truncation is not shorter than the infinite norm"
+    );
+}

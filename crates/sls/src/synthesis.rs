@@ -238,8 +238,10 @@ fn solve_once(
         .tol_feas(tol)
         .tol_gap_abs(tol)
         .tol_gap_rel(tol)
-        .tol_infeas_abs(tol.min(1e-8))
-        .tol_infeas_rel(tol.min(1e-8))
+        // Clarabel's default infeasibility tolerance (1e-8) at the default tolerance, tighter
+        // on a retry at higher accuracy.
+        .tol_infeas_abs((10.0 * tol).min(1e-8))
+        .tol_infeas_rel((10.0 * tol).min(1e-8))
         .max_threads(1)
         .iterative_refinement_enable(refine)
         .build()
