@@ -8,7 +8,7 @@
 //!
 //! # The tail bound
 //!
-//! Take the closed loop `s+ = A s + B v`, `z = C s + D v` (see [`crate::closed_loop`]; here with
+//! Take the closed loop `s+ = A s + B v`, `z = C s + D v` (see [`crate::closed_loop`](mod@crate::closed_loop); here with
 //! `H = I`, so the columns are `[d; e]` for a state disturbance `d = H w`), a block `L T R` of its
 //! response (`L` selects/combines outputs, `R` inputs; tap `t` is `L C A^{t-1} B R` for `t >= 1`
 //! and `L D R` for `t = 0`). Write `c_i` for the rows of `L C` and `b_j` for the columns of `B R`.

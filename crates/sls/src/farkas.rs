@@ -16,7 +16,7 @@
 //! ```
 //!
 //! The verdict is accepted when `rho <= tolerance` ([`crate::SolverSettings::farkas_tolerance`],
-//! default `1e-9`): no point with `||x||_1 < 1e9` is feasible, which for these programs (response
+//! default `1e-7`): no point with `||x||_1 < 1e7` is feasible, which for these programs (response
 //! entries and norm epigraph variables of order one to a few hundred) is infeasibility. Otherwise
 //! the solver's verdict is not believed and the synthesis reports
 //! [`crate::SynthesisStatus::NotSolved`].

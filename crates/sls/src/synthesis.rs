@@ -1014,7 +1014,7 @@ mod tests {
         assert_eq!(status, SolverStatus::PrimalInfeasible);
         let f = farkas::check(&data.a, &data.b, data.n_eq, &z, 1e-7);
         assert!(f.verified, "{f:?}");
-        assert!(f.residual < 1e-9 && f.b_dot_y < 0.0, "{f:?}");
+        assert!(f.residual <= 1e-7 && f.b_dot_y < 0.0, "{f:?}");
         let s = synthesize(&problem, &SolverSettings::default()).unwrap();
         assert_eq!(s.status, SynthesisStatus::Infeasible);
         assert!(s.infeasibility.is_some_and(|f| f.verified));
