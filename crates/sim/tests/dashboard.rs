@@ -104,7 +104,8 @@ fn oracle_pipeline_is_thread_count_independent_and_consistent() {
 
 #[test]
 fn bad_values_name_the_field() {
-    let cases: Vec<(&str, Box<dyn Fn(&mut DashboardConfig)>)> = vec![
+    type Edit = Box<dyn Fn(&mut DashboardConfig)>;
+    let cases: Vec<(&str, Edit)> = vec![
         (
             "camera.view_band",
             Box::new(|c| c.camera.view_band = f64::NAN),
