@@ -58,8 +58,17 @@ pub enum CliError {
 impl CliError {
     /// Exit code for this error.
     pub fn exit_code(&self) -> i32 {
+        use sightline_report::ReportError;
+        use sightline_sim::SimError;
         match self {
             CliError::Write { .. } => exit::FAILURE,
+            // An output that cannot be written (README: exit code 1), not bad input.
+            CliError::Sim(SimError::Report(
+                ReportError::Io { .. } | ReportError::NotADirectory { .. },
+            ))
+            | CliError::Sim(SimError::Vision(sightline_vision::VisionError::Io { .. })) => {
+                exit::FAILURE
+            }
             _ => exit::BAD_INPUT,
         }
     }

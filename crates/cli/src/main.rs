@@ -1,7 +1,7 @@
 //! `sightline`: perception-based control with guarantees.
 
 use clap::{Parser, Subcommand};
-use sightline::commands::{bench, certify, necessity, robust, synth};
+use sightline::commands::{audit, bench, certify, necessity, robust, synth};
 use sightline::config::Config;
 use sightline::{exit, presets, CliError};
 use std::path::PathBuf;
@@ -43,6 +43,93 @@ enum Experiment {
     },
 }
 
+/// The error model and waypoint task on the command line (instead of `--config`).
+#[derive(clap::Args, Debug, Clone)]
+struct ModelArgs {
+    /// Slope bound S.
+    #[arg(long, allow_negative_numbers = true, conflicts_with = "config")]
+    slope: Option<f64>,
+    /// Training error R0.
+    #[arg(long, allow_negative_numbers = true, conflicts_with = "config")]
+    r0: Option<f64>,
+    /// Radius r of the balls around training points.
+    #[arg(long, allow_negative_numbers = true, conflicts_with = "config")]
+    radius: Option<f64>,
+    /// Largest waypoint step Delta_ref (with --r-ref).
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        conflicts_with = "config",
+        requires = "r_ref"
+    )]
+    delta_ref: Option<f64>,
+    /// Distance r_ref of the reference from the training data (with --delta-ref).
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        conflicts_with = "config",
+        requires = "delta_ref"
+    )]
+    r_ref: Option<f64>,
+    /// Tracked states (zero-based, comma-separated; default: all), as `tracking_states`.
+    #[arg(long, value_delimiter = ',', conflicts_with = "config")]
+    tracking_states: Option<Vec<usize>>,
+}
+
+/// The certificate specification of `certify`/`audit`: a config's `[robust]` table, or the flags.
+fn certificate_spec(
+    config: Option<&PathBuf>,
+    model: &ModelArgs,
+    nominal_closeness: Option<f64>,
+) -> Result<sightline_robust::CertificateSpec, CliError> {
+    use sightline_robust::{CertificateSpec, ClosenessSpec};
+    if let Some(p) = config {
+        let cfg = Config::from_path(p)?;
+        let rb = cfg.robust.ok_or_else(|| {
+            CliError::invalid(
+                "robust",
+                format!("{} has no [robust] table with the error model", p.display()),
+            )
+        })?;
+        return Ok(CertificateSpec {
+            slope: rb.slope,
+            r0: rb.r0,
+            radius: rb.radius,
+            closeness: ClosenessSpec::Waypoint {
+                delta_ref: rb.delta_ref,
+                r_ref: rb.r_ref,
+            },
+            tracking_states: rb.tracking_states,
+        });
+    }
+    let need = |v: Option<f64>, name: &str| {
+        v.ok_or_else(|| {
+            CliError::Usage(format!(
+                "--{name} is required (or give --config with a [robust] table)"
+            ))
+        })
+    };
+    let closeness = match (model.delta_ref, model.r_ref, nominal_closeness) {
+        (Some(delta_ref), Some(r_ref), None) => ClosenessSpec::Waypoint { delta_ref, r_ref },
+        (None, None, Some(c)) => ClosenessSpec::Given {
+            nominal_closeness: c,
+        },
+        _ => {
+            return Err(CliError::Usage(
+                "give either --delta-ref and --r-ref (waypoint tracking, Prop. 4.3) or --nominal-closeness"
+                    .into(),
+            ))
+        }
+    };
+    Ok(CertificateSpec {
+        slope: need(model.slope, "slope")?,
+        r0: need(model.r0, "r0")?,
+        radius: need(model.radius, "radius")?,
+        closeness,
+        tracking_states: model.tracking_states.clone(),
+    })
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Solve a synthesis problem (nominal, or robust with a [robust] table) and print a summary.
@@ -61,29 +148,36 @@ enum Command {
     },
     /// Certify a saved controller against a perception-error model (Theorem 4.1).
     Certify {
-        /// A controller file written by `synth --save`.
+        /// A controller file written by `synth --save` (validated before use).
         controller: PathBuf,
-        /// Take the error model from this config's [robust] table.
+        /// Take the error model from this config's [robust] table (no model flags with it).
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Slope bound S.
-        #[arg(long)]
-        slope: Option<f64>,
-        /// Training error R0.
-        #[arg(long)]
-        r0: Option<f64>,
-        /// Radius r of the balls around training points.
-        #[arg(long)]
-        radius: Option<f64>,
-        /// Largest waypoint step Delta_ref (with --r-ref).
-        #[arg(long)]
-        delta_ref: Option<f64>,
-        /// Distance r_ref of the reference from the training data (with --delta-ref).
-        #[arg(long)]
-        r_ref: Option<f64>,
+        #[command(flatten)]
+        model: ModelArgs,
         /// ||xhat - x_d|| given directly (instead of --delta-ref/--r-ref).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true, conflicts_with_all = ["config", "delta_ref", "r_ref"])]
         nominal_closeness: Option<f64>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Adversarial search for disturbance and perception-error sequences inside Theorem 4.1's
+    /// assumptions that try to break a saved controller's certificate (exit 6 on a violation).
+    Audit {
+        /// A controller file written by `synth --save` (validated before use).
+        controller: PathBuf,
+        /// Take the error model and task from this config's [robust] table.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[command(flatten)]
+        model: ModelArgs,
+        /// Steps per simulated sequence (default: 2 T + 1).
+        #[arg(long)]
+        steps: Option<usize>,
+        /// Seed of the randomised search.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -91,7 +185,7 @@ enum Command {
     /// The Section 4.4 example: the robustness condition is necessary as well as sufficient.
     Necessity {
         /// Sampling time of the double integrator.
-        #[arg(long, default_value_t = 0.5)]
+        #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
         dt: f64,
         /// FIR horizon.
         #[arg(long, default_value_t = 200)]
@@ -233,62 +327,12 @@ fn run(cli: Cli) -> Result<i32, CliError> {
         Command::Certify {
             controller,
             config,
-            slope,
-            r0,
-            radius,
-            delta_ref,
-            r_ref,
+            model,
             nominal_closeness,
             json,
         } => {
-            let mut inputs = match config {
-                Some(p) => {
-                    let cfg = Config::from_path(&p)?;
-                    let rb = cfg.robust.ok_or_else(|| {
-                        CliError::invalid(
-                            "robust",
-                            format!("{} has no [robust] table with the error model", p.display()),
-                        )
-                    })?;
-                    certify::CertifyInputs {
-                        slope: rb.slope,
-                        r0: rb.r0,
-                        radius: rb.radius,
-                        delta_ref: Some(rb.delta_ref),
-                        r_ref: Some(rb.r_ref),
-                        nominal_closeness: None,
-                        tracking_states: rb.tracking_states,
-                    }
-                }
-                None => {
-                    let need = |v: Option<f64>, name: &str| {
-                        v.ok_or_else(|| {
-                            CliError::Usage(format!(
-                                "--{name} is required (or give --config with a [robust] table)"
-                            ))
-                        })
-                    };
-                    certify::CertifyInputs {
-                        slope: need(slope, "slope")?,
-                        r0: need(r0, "r0")?,
-                        radius: need(radius, "radius")?,
-                        delta_ref,
-                        r_ref,
-                        nominal_closeness,
-                        tracking_states: None,
-                    }
-                }
-            };
-            if let Some(v) = slope {
-                inputs.slope = v;
-            }
-            if let Some(v) = r0 {
-                inputs.r0 = v;
-            }
-            if let Some(v) = radius {
-                inputs.radius = v;
-            }
-            let rep = certify::run(&controller, &inputs)?;
+            let spec = certificate_spec(config.as_ref(), &model, nominal_closeness)?;
+            let rep = certify::run(&controller, &spec)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&rep).expect("json"));
             } else {
@@ -299,6 +343,28 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             } else {
                 exit::NOT_CERTIFIED
             })
+        }
+        Command::Audit {
+            controller,
+            config,
+            model,
+            steps,
+            seed,
+            json,
+        } => {
+            let spec = certificate_spec(config.as_ref(), &model, None)?;
+            let settings = sightline_robust::AuditSettings {
+                steps,
+                seed,
+                ..Default::default()
+            };
+            let rep = audit::run(&controller, &spec, &settings)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rep).expect("json"));
+            } else {
+                print!("{}", audit::print_human(&controller, &rep));
+            }
+            Ok(audit::exit_code(&rep))
         }
         Command::Necessity {
             dt,

@@ -148,3 +148,44 @@ fn invalid_experiment_values_are_refused_before_any_work() {
     );
     assert!(!out_dir.exists());
 }
+
+/// Issue 7, item 8: `--print-config` printed `0.0000010000000000000004` for the ridge weight
+/// 1e-6 (a log-spaced computation); every float must print as the short decimal it is.
+#[test]
+fn print_config_prints_short_decimals() {
+    let out = Command::new(bin())
+        .args(["reproduce", "synthetic", "--print-config"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(0));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        !text.contains("0000000000"),
+        "a float printed with a long tail:\n{text}"
+    );
+    let value: toml::Value = toml::from_str(&text).unwrap();
+    let lambdas = value["training"]["lambdas"].as_array().unwrap();
+    assert_eq!(lambdas[0].as_float(), Some(1e-6));
+}
+
+/// Item 8: an unwritable output directory is exit code 1 (README), not 2 (bad input).
+#[test]
+fn unwritable_output_exits_1() {
+    let out = Command::new(bin())
+        .args([
+            "reproduce",
+            "synthetic",
+            "--rollouts",
+            "2",
+            "--out",
+            "/dev/null/x",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

@@ -194,3 +194,160 @@ pub fn certify(inputs: &CertificateInputs) -> Result<Certificate, RobustError> {
         verdict,
     })
 }
+
+// ---------------------------------------------------------------------------------------------
+// The one certificate of a closed-loop response.
+// ---------------------------------------------------------------------------------------------
+
+use sightline_lti::{Mat, StateSpace};
+use sightline_sls::{norms, FirResponse};
+
+/// How the nominal closeness enters, before the norms of a response are known.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum ClosenessSpec {
+    /// Waypoint tracking (Proposition 4.3): `||xhat - x_d|| <= delta_ref ||[I 0] Phi_xw H|| + r_ref`.
+    Waypoint {
+        /// `Delta_ref >= ||r_{k+1} - r_k||`.
+        delta_ref: f64,
+        /// The reference lies within `r_ref` of the training data.
+        r_ref: f64,
+    },
+    /// `||xhat - x_d||` given directly.
+    Given {
+        /// `||xhat - x_d|| >= 0`.
+        nominal_closeness: f64,
+    },
+}
+
+/// The error model and task a response is certified against: everything Theorem 4.1 needs
+/// besides the response itself.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CertificateSpec {
+    /// `S >= 0`.
+    pub slope: f64,
+    /// `R0 >= 0`.
+    pub r0: f64,
+    /// `r > 0`.
+    pub radius: f64,
+    /// The nominal closeness.
+    pub closeness: ClosenessSpec,
+    /// The tracked states `[I 0]` in which distances are measured (zero-based; `None`: all
+    /// states). Exactly the rows the robust program constrains.
+    pub tracking_states: Option<Vec<usize>>,
+}
+
+/// The two norms of a response that the certificate uses, on the tracked rows.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RobustNorms {
+    /// `||[I 0] Phi_xe||_L1` (the tracked rows; all rows by default).
+    pub phi_xe_l1: f64,
+    /// `||[I 0] Phi_xw H||_L1`.
+    pub phi_xw_h_tracking_l1: f64,
+}
+
+/// The selection `[I 0]` of the tracked states (`None`: all `n` states). Errors on an empty
+/// list or an index `>= n`.
+pub fn tracking_selection(n: usize, tracking_states: Option<&[usize]>) -> Result<Mat, RobustError> {
+    let states: Vec<usize> = match tracking_states {
+        None => (0..n).collect(),
+        Some([]) => {
+            return Err(RobustError::Empty {
+                what: "tracking_states",
+                fix: "list at least one state, or omit it to track all",
+            })
+        }
+        Some(ts) => {
+            if let Some(&bad) = ts.iter().find(|&&i| i >= n) {
+                return Err(RobustError::InvalidParameter {
+                    name: "tracking_states entry",
+                    value: bad as f64,
+                    expected: "a state index below n",
+                });
+            }
+            ts.to_vec()
+        }
+    };
+    Ok(Mat::from_fn(states.len(), n, |i, j| {
+        if states[i] == j {
+            1.0
+        } else {
+            0.0
+        }
+    }))
+}
+
+/// `||[I 0] Phi_xe||_L1` and `||[I 0] Phi_xw H||_L1` of an FIR response of `system`. Errors when
+/// the shapes do not match the plant or a norm is not finite.
+pub fn tracked_norms(
+    system: &StateSpace,
+    response: &FirResponse,
+    tracking_states: Option<&[usize]>,
+) -> Result<RobustNorms, RobustError> {
+    let n = system.n();
+    let sel = tracking_selection(n, tracking_states)?;
+    for (what, taps, rows, cols) in [
+        ("phi_xw tap", &response.phi_xw, n, n),
+        ("phi_xe tap", &response.phi_xe, n, system.p()),
+    ] {
+        if let Some(f) = taps.iter().find(|f| f.nrows() != rows || f.ncols() != cols) {
+            return Err(RobustError::DimensionMismatch {
+                what,
+                expected: rows * cols,
+                got: f.nrows() * f.ncols(),
+            });
+        }
+    }
+    let xe: Vec<Mat> = response.phi_xe.iter().map(|f| &sel * f).collect();
+    let trk: Vec<Mat> = response
+        .phi_xw
+        .iter()
+        .map(|f| &sel * f * system.h())
+        .collect();
+    let finite = |name: &'static str, taps: &[Mat]| -> Result<f64, RobustError> {
+        if let Some(v) = taps.iter().flat_map(|f| f.iter()).find(|v| !v.is_finite()) {
+            return Err(RobustError::InvalidParameter {
+                name,
+                value: *v,
+                expected: "finite response entries",
+            });
+        }
+        Ok(norms::l1(taps))
+    };
+    Ok(RobustNorms {
+        phi_xe_l1: finite("phi_xe", &xe)?,
+        phi_xw_h_tracking_l1: finite("phi_xw H", &trk)?,
+    })
+}
+
+/// Theorem 4.1 from the tracked norms of a response (for responses whose norms come from
+/// elsewhere, e.g. infinite-horizon norms with a tail bound).
+pub fn certify_norms(spec: &CertificateSpec, nr: &RobustNorms) -> Result<Certificate, RobustError> {
+    let closeness = match spec.closeness {
+        ClosenessSpec::Waypoint { delta_ref, r_ref } => NominalCloseness::Tracking {
+            delta_ref,
+            r_ref,
+            phi_xw_h_tracking_l1: nr.phi_xw_h_tracking_l1,
+        },
+        ClosenessSpec::Given { nominal_closeness } => NominalCloseness::Given { nominal_closeness },
+    };
+    certify(&CertificateInputs {
+        slope: spec.slope,
+        r0: spec.r0,
+        radius: spec.radius,
+        phi_xe_l1: nr.phi_xe_l1,
+        closeness,
+    })
+}
+
+/// **The** certificate of an FIR closed-loop response: Theorem 4.1 on the tracked rows of
+/// `Phi_xe` and `Phi_xw H` (exactly the rows the robust program constrains). `synth`,
+/// `certify`, `reproduce` and `audit` all call this.
+pub fn certify_response(
+    system: &StateSpace,
+    response: &FirResponse,
+    spec: &CertificateSpec,
+) -> Result<Certificate, RobustError> {
+    let nr = tracked_norms(system, response, spec.tracking_states.as_deref())?;
+    certify_norms(spec, &nr)
+}

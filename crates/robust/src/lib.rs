@@ -28,13 +28,16 @@
 //!
 //! 5. **Robust synthesis** ([`synthesis`], Section 4.3): the waypoint program with its search
 //!    over `gamma`, and the nominal comparison controllers.
-//! 6. **Necessity** ([`necessity`], Section 4.4): the double-integrator example where the
+//! 6. **Audit** ([`audit`]): an adversarial search for disturbance and error sequences inside
+//!    the theorem's assumptions that tries to break a certificate.
+//! 7. **Necessity** ([`necessity`], Section 4.4): the double-integrator example where the
 //!    robustness condition is also necessary.
 //!
 //! Randomness is explicit (`seed` fields) and parallel work (rayon) gives bit-identical results
 //! for any thread count.
 #![warn(missing_docs)]
 
+pub mod audit;
 pub mod certificate;
 pub mod dataset;
 pub mod error;
@@ -45,7 +48,11 @@ pub mod safe_set;
 pub mod slope;
 pub mod synthesis;
 
-pub use certificate::{certify, Certificate, CertificateInputs, NominalCloseness, Verdict};
+pub use audit::{audit, AuditReport, AuditSettings, MethodResult};
+pub use certificate::{
+    certify, certify_norms, certify_response, tracked_norms, tracking_selection, Certificate,
+    CertificateInputs, CertificateSpec, ClosenessSpec, NominalCloseness, RobustNorms, Verdict,
+};
 pub use dataset::ErrorDataset;
 pub use error::RobustError;
 pub use index::{Neighbour, PointIndex};

@@ -42,14 +42,16 @@
 //! is below tolerance. Every evaluated `(gamma, objective)` is returned.
 //! The sequence of evaluations is fixed, so results do not depend on the number of threads.
 
-use crate::certificate::{certify, Certificate, CertificateInputs, NominalCloseness};
+pub use crate::certificate::RobustNorms;
+use crate::certificate::{
+    certify_response, tracked_norms, tracking_selection, Certificate, CertificateSpec,
+    ClosenessSpec,
+};
 use crate::error::RobustError;
 use serde::{Deserialize, Serialize};
 use sightline_lti::{Mat, StateSpace};
 use sightline_sls::problem::{Block, NormConstraint, Objective, SynthesisProblem};
-use sightline_sls::{
-    minimize_ratio, norms, synthesize, FirResponse, SolverSettings, SynthesisStatus,
-};
+use sightline_sls::{minimize_ratio, synthesize, FirResponse, SolverSettings, SynthesisStatus};
 use std::time::Instant;
 
 /// The perception-error model of Section 3: slope bound `S`, training error `R0`, radius `r`.
@@ -94,7 +96,8 @@ pub struct SearchSettings {
     pub gamma_max: Option<f64>,
     /// Stop when the bracket in `log10(gamma/gamma_min - 1)` is narrower than this (default: 1e-4).
     pub log_width: f64,
-    /// ... or when the objective varies by less than this (relative) over the bracket (default: 1e-7).
+    /// ... or when the objective varies by less than this (relative) over the bracket, a finite
+    /// number in `[0, 1)` (default: 1e-8).
     pub objective_flatness: f64,
     /// Hard cap on the number of evaluations (default: 60).
     pub max_evaluations: usize,
@@ -213,6 +216,14 @@ impl RobustProblem {
                 "a finite width > 0 (decades)",
             ));
         }
+        let fl = self.search.objective_flatness;
+        if !(fl.is_finite() && (0.0..1.0).contains(&fl)) {
+            return Err(bad(
+                "objective_flatness",
+                fl,
+                "a relative tolerance in [0, 1), for example 1e-8",
+            ));
+        }
         let cm = self.search.condition_margin;
         if !(cm.is_finite() && (0.0..0.5).contains(&cm)) {
             return Err(bad(
@@ -234,19 +245,26 @@ impl RobustProblem {
         Ok(())
     }
 
-    /// The tracking selection `[I 0]`.
+    /// The tracking selection `[I 0]` (all states when `tracking_states` is invalid; `validate`
+    /// rejects that case).
     pub fn selection(&self) -> Mat {
         let n = self.system.n();
-        let states: Vec<usize> = self
-            .task
-            .tracking_states
-            .clone()
-            .unwrap_or_else(|| (0..n).collect());
-        Mat::from_fn(
-            states.len(),
-            n,
-            |i, j| if states[i] == j { 1.0 } else { 0.0 },
-        )
+        tracking_selection(n, self.task.tracking_states.as_deref())
+            .unwrap_or_else(|_| Mat::identity(n, n))
+    }
+
+    /// The error model and task of this problem as a certificate specification.
+    pub fn certificate_spec(&self) -> CertificateSpec {
+        CertificateSpec {
+            slope: self.model.slope,
+            r0: self.model.r0,
+            radius: self.model.radius,
+            closeness: ClosenessSpec::Waypoint {
+                delta_ref: self.task.delta_ref,
+                r_ref: self.task.r_ref,
+            },
+            tracking_states: self.task.tracking_states.clone(),
+        }
     }
 
     /// `[I 0] Phi_xe` and `[I 0] Phi_xw H`, with `[I 0]` the tracked states.
@@ -338,45 +356,22 @@ impl RobustProblem {
         )?)
     }
 
-    /// The norms the certificate needs, recomputed from a response.
+    /// The norms the certificate needs, recomputed from a response (NaN when the response does
+    /// not fit the plant or has non-finite entries).
     pub fn norms(&self, r: &FirResponse) -> RobustNorms {
-        let sel = self.selection();
-        let trk: Vec<Mat> = r
-            .phi_xw
-            .iter()
-            .map(|f| &sel * f * self.system.h())
-            .collect();
-        let xe: Vec<Mat> = r.phi_xe.iter().map(|f| &sel * f).collect();
-        RobustNorms {
-            phi_xe_l1: norms::l1(&xe),
-            phi_xw_h_tracking_l1: norms::l1(&trk),
-        }
-    }
-
-    /// Theorem 4.1 for a response (any controller's, e.g. a truncated LQG response).
-    pub fn certificate(&self, r: &FirResponse) -> Result<Certificate, RobustError> {
-        let nr = self.norms(r);
-        certify(&CertificateInputs {
-            slope: self.model.slope,
-            r0: self.model.r0,
-            radius: self.model.radius,
-            phi_xe_l1: nr.phi_xe_l1,
-            closeness: NominalCloseness::Tracking {
-                delta_ref: self.task.delta_ref,
-                r_ref: self.task.r_ref,
-                phi_xw_h_tracking_l1: nr.phi_xw_h_tracking_l1,
+        tracked_norms(&self.system, r, self.task.tracking_states.as_deref()).unwrap_or(
+            RobustNorms {
+                phi_xe_l1: f64::NAN,
+                phi_xw_h_tracking_l1: f64::NAN,
             },
-        })
+        )
     }
-}
 
-/// Norms used by the certificate.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct RobustNorms {
-    /// `||[I 0] Phi_xe||_L1` (the tracked rows; all rows by default).
-    pub phi_xe_l1: f64,
-    /// `||[I 0] Phi_xw H||_L1`.
-    pub phi_xw_h_tracking_l1: f64,
+    /// Theorem 4.1 for a response (any controller's, e.g. a truncated LQG response): the one
+    /// certificate function [`certify_response`] with this problem's specification.
+    pub fn certificate(&self, r: &FirResponse) -> Result<Certificate, RobustError> {
+        certify_response(&self.system, r, &self.certificate_spec())
+    }
 }
 
 /// One evaluation of the search.

@@ -64,9 +64,7 @@ fn fixed_gamma_programs_match_reference() {
     let fx = fixture();
     for f in fx["fixed_gamma"].as_array().unwrap() {
         let t = f["horizon"].as_u64().unwrap() as usize;
-        if t != 50 {
-            continue; // T = 200 is covered by the benchmark; keep the suite fast
-        }
+        // T = 50 and T = 200 (issue 7, item 9: T = 200 was skipped).
         let ft = f["feedthrough"].as_bool().unwrap();
         let kind = f["objective"].as_str().unwrap();
         let gamma = f["parameters"]["gamma"].as_f64().unwrap();
@@ -114,12 +112,35 @@ fn gamma_min_and_search_match_or_beat_reference() {
             (gm - gm_ref).abs() / gm_ref < 2e-6,
             "{label}: gamma_min {gm} vs {gm_ref}"
         );
-        // "An objective at least as good": the reference's best is accurate to ~1e-6 relative.
+        // Close to the reference from both sides: no worse than its best (accurate to ~1e-6
+        // relative), and not better by more than the search's own resolution (a program that
+        // missed a constraint would be clearly better).
         let best_ref = g["best_objective"].as_f64().unwrap();
         let obj = r.objective.unwrap();
         assert!(
             obj <= best_ref * (1.0 + 1e-6),
             "{label}: {obj} vs reference {best_ref}"
+        );
+        assert!(
+            obj >= best_ref * (1.0 - 1e-4),
+            "{label}: {obj} is far below the reference {best_ref}: a constraint is missing?"
+        );
+        // Every constraint, recomputed from the response alone.
+        let resp = r.response.as_ref().unwrap();
+        let res = resp.achievability_residuals(&p.system).max();
+        assert!(res <= 1e-7, "{label}: achievability residual {res}");
+        let xe = sightline_sls::norms::l1(&resp.phi_xe);
+        let trk = sightline_sls::norms::l1(&resp.phi_xw_h(p.system.h()));
+        let (s_, r0, rad) = (p.model.slope, p.model.r0, p.model.radius);
+        let (dref, rref) = (p.task.delta_ref, p.task.r_ref);
+        let robustness = (s_ + r0 / rad) * xe + dref / rad * trk + rref / rad;
+        assert!(robustness <= 1.0, "{label}: robustness row {robustness}");
+        let g_sel = r.gamma.unwrap();
+        let c = s_.max(1.0);
+        let gamma_row = c * (dref * trk + rref) + r0 - g_sel * (1.0 - s_ * xe);
+        assert!(
+            gamma_row <= 1e-8,
+            "{label}: gamma row violated by {gamma_row}"
         );
         // The search never reports a gamma below gamma_min, and records every evaluation.
         assert!(r.gamma.unwrap() > gm);

@@ -170,7 +170,9 @@ impl Default for TrainingSettings {
             perturbation: 0.1,
             lqr_q: 1.0,
             lqr_r: 1.0,
-            lambdas: sightline_vision::RidgeSettings::default().lambdas,
+            // Exact decimals (a log-spaced computation gives 1.0000000000000004e-6, which
+            // `--print-config` would print as such).
+            lambdas: vec![1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 1e1, 1e2],
         }
     }
 }

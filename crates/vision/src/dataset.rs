@@ -406,15 +406,21 @@ mod tests {
         }
     }
 
-    /// Interoperability with numpy itself when python3 + numpy are installed; skipped (with a
-    /// note on stderr) otherwise.
+    /// Interoperability with numpy itself when python3 + numpy are installed; skipped with a
+    /// warning otherwise, and a failure when `SIGHTLINE_REQUIRE_NUMPY` is set (as in CI).
     #[test]
     fn numpy_reads_what_we_write() {
         let probe = std::process::Command::new("python3")
             .args(["-c", "import numpy"])
             .output();
         if !matches!(probe, Ok(ref o) if o.status.success()) {
-            eprintln!("note: python3 with numpy not available; skipping numpy_reads_what_we_write");
+            // CI (.ci/run) installs numpy and sets SIGHTLINE_REQUIRE_NUMPY=1: there a missing
+            // numpy is a failure, not a silent pass.
+            assert!(
+                std::env::var_os("SIGHTLINE_REQUIRE_NUMPY").is_none(),
+                "SIGHTLINE_REQUIRE_NUMPY is set but python3 cannot import numpy"
+            );
+            eprintln!("WARNING: python3 with numpy not available; numpy_reads_what_we_write did NOT run (set SIGHTLINE_REQUIRE_NUMPY=1 to make this a failure)");
             return;
         }
         let ds = PerceptionDataset::render(&small_camera(0.0), &states(), &position_matrix(), 0)

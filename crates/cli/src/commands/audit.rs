@@ -1,0 +1,102 @@
+//! `sightline audit`: an adversarial search against the certificate of a saved controller
+//! (library: `sightline_robust::audit`).
+
+use crate::commands::synth::load_controller;
+use crate::{exit, CliError};
+use sightline_robust::{audit, AuditReport, AuditSettings, CertificateSpec};
+
+/// Exit code 6: the audit found a violation of a certified bound (a bug in the certificate).
+pub const VIOLATION: i32 = 6;
+
+/// Audit a saved controller (validated first) against `spec`.
+pub fn run(
+    path: &std::path::Path,
+    spec: &CertificateSpec,
+    settings: &AuditSettings,
+) -> Result<AuditReport, CliError> {
+    if !matches!(
+        spec.closeness,
+        sightline_robust::ClosenessSpec::Waypoint { .. }
+    ) {
+        return Err(CliError::Usage(
+            "audit needs the waypoint task (--delta-ref and --r-ref, or --config with a [robust] table)"
+                .into(),
+        ));
+    }
+    let file = load_controller(path)?;
+    Ok(audit(&file.system, &file.response, spec, settings)?)
+}
+
+/// Exit code of an audit: 0 without a violation, [`VIOLATION`] with one.
+pub fn exit_code(r: &AuditReport) -> i32 {
+    if r.violation {
+        VIOLATION
+    } else {
+        exit::OK
+    }
+}
+
+/// Human-readable summary.
+pub fn print_human(path: &std::path::Path, r: &AuditReport) -> String {
+    use std::fmt::Write;
+    let f = |v: Option<f64>| v.map_or_else(|| "n/a".to_string(), |x| format!("{x:.6}"));
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "Sightline audit of {} ({} steps per sequence)",
+        path.display(),
+        r.steps
+    );
+    let _ = writeln!(
+        s,
+        "  certificate: {} (gamma = {}, bound on the distance to the training data = {})",
+        if r.certified {
+            "CERTIFIED"
+        } else {
+            "not certified"
+        },
+        f(r.gamma),
+        f(r.bound)
+    );
+    let _ = writeln!(
+        s,
+        "  {:<16} {:>12} {:>12} {:>8} {:>11}",
+        "method", "worst found", "|e|/gamma", "escaped", "sequences"
+    );
+    for m in &r.methods {
+        let _ = writeln!(
+            s,
+            "  {:<16} {:>12.6} {:>12} {:>8} {:>11}",
+            m.name,
+            m.worst_found,
+            f(m.worst_error_ratio),
+            if m.escaped { "yes" } else { "no" },
+            m.evaluations
+        );
+    }
+    match (r.bound, r.violation) {
+        (Some(b), false) => {
+            let _ = writeln!(
+                s,
+                "  no violation: worst found {:.6} <= bound {b:.6} (worst_found / bound = {:.3})",
+                r.worst_found,
+                r.worst_found / b
+            );
+        }
+        (Some(b), true) => {
+            let _ = writeln!(
+                s,
+                "  VIOLATION: worst found {:.6} > bound {b:.6} or |e| above gamma: the certificate is wrong (please report it)",
+                r.worst_found
+            );
+        }
+        (None, _) => {
+            let _ = writeln!(
+                s,
+                "  no certificate to test; the search {} the radius r",
+                if r.escaped { "left" } else { "did not leave" }
+            );
+        }
+    }
+    s
+}
