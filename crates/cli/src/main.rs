@@ -217,6 +217,10 @@ enum Command {
         /// instead of the syntheses.
         #[arg(long)]
         closed_loop: bool,
+        /// Time `sightline audit` (load, validate, search) of the paper-waypoint-robust robust
+        /// L1 controller instead of the syntheses.
+        #[arg(long, conflicts_with = "closed_loop")]
+        audit: bool,
     },
     /// List the built-in configs, or print one.
     Presets {
@@ -284,6 +288,69 @@ fn reproduce_summary(s: &sightline_sim::SyntheticSummary) -> String {
         s.certificate_violations
     ));
     out
+}
+
+/// `bench --audit`: synthesise the paper-waypoint-robust robust L1 controller, save it, and time
+/// the whole `audit` command path (read, validate, search) `runs` times.
+fn bench_audit(runs: usize, json: bool) -> Result<i32, CliError> {
+    let cfg = Config::from_toml(
+        presets::preset("paper-waypoint-robust")?,
+        "preset paper-waypoint-robust",
+    )?;
+    let (r, rep) = robust::run(&cfg)?;
+    let resp = r
+        .response
+        .as_ref()
+        .ok_or_else(|| CliError::Usage("the robust synthesis did not end optimal".into()))?;
+    let dir = std::env::temp_dir().join(format!("sightline-bench-audit-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|source| CliError::Write {
+        path: dir.display().to_string(),
+        source,
+    })?;
+    let path = dir.join("robust_l1.json");
+    let value = serde_json::to_value(&rep).expect("report serialises");
+    synth::save_controller(&path, &cfg.system, resp, value)?;
+    let spec = certificate_spec(
+        None,
+        &ModelArgs {
+            slope: Some(0.25),
+            r0: Some(0.05),
+            radius: Some(1.0),
+            delta_ref: Some(0.01),
+            r_ref: Some(0.05),
+            tracking_states: None,
+        },
+        None,
+    )?;
+    let settings = sightline_robust::AuditSettings::default();
+    let mut times = Vec::with_capacity(runs);
+    let mut last = None;
+    for _ in 0..runs {
+        let t0 = std::time::Instant::now();
+        let a = audit::run(&path, &spec, &settings)?;
+        times.push(t0.elapsed().as_secs_f64());
+        last = Some(a);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    times.sort_by(f64::total_cmp);
+    let median = times[times.len() / 2];
+    let a = last.expect("runs >= 1");
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"case": "audit paper-waypoint-robust robust L1 (T = 200)", "runs": runs,
+                "median_seconds": median, "min_seconds": times[0], "worst_found": a.worst_found,
+                "bound": a.bound, "violation": a.violation})
+        );
+    } else {
+        println!(
+            "audit of the paper-waypoint-robust robust L1 controller (T = 200, {} steps, read + validate + 3 methods): median {median:.3} s over {runs} runs (min {:.3} s); worst_found / bound = {:.4}",
+            a.steps,
+            times[0],
+            a.worst_found / a.bound.unwrap_or(f64::NAN)
+        );
+    }
+    Ok(audit::exit_code(&a))
 }
 
 fn run(cli: Cli) -> Result<i32, CliError> {
@@ -440,9 +507,13 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             quick,
             json,
             closed_loop,
+            audit: audit_bench,
         } => {
             if runs == 0 {
                 return Err(CliError::Usage("--runs must be at least 1".into()));
+            }
+            if audit_bench {
+                return bench_audit(runs, json);
             }
             if closed_loop {
                 let mut results = Vec::with_capacity(runs);

@@ -80,7 +80,7 @@ fn audit_reports_uncertified_controllers_and_rejects_bad_input() {
     let preset = sightline(Path::new("."), &["presets", "paper-waypoint-robust"]).stdout;
     std::fs::write(
         dir.path().join("cfg.toml"),
-        preset.replace("horizon = 200", "horizon = 30"),
+        preset.replace("horizon = 200", "horizon = 50"),
     )
     .unwrap();
     let s = sightline(dir.path(), &["synth", "cfg.toml", "--save", "k.json"]);

@@ -85,7 +85,7 @@ fn synth_and_certify_agree_on_tracked_rows() {
 #[test]
 fn model_flags_with_config_are_a_usage_error() {
     let dir = tempdir();
-    synth_save(dir.path(), &robust_config(20, ""), "k.json");
+    synth_save(dir.path(), &robust_config(50, ""), "k.json");
     for flag in [
         ["--nominal-closeness", "0.3"],
         ["--r-ref", "0.5"],
@@ -161,9 +161,16 @@ fn certify_validates_the_controller_file() {
         v["response"]["phi_xe"][10][0][0] = (x * 0.5).into();
     });
     assert_rejected(&run, "response");
-    // A tampered realisation: one entry of A_K changed.
+    // A tampered realisation: one entry of C_K on the stored outputs y_{k-t} changed. (An entry
+    // that multiplies a structurally zero part of the controller state, such as the position
+    // components of beta for this plant, does not change the controller and is not a defect.)
     let run = certify_edited(dir.path(), |v| {
-        let e = &mut v["state_space"]["ak"]["entries"][0];
+        let order_beta = 4 * 50;
+        let entries = v["state_space"]["ck"]["entries"].as_array_mut().unwrap();
+        let e = entries
+            .iter_mut()
+            .find(|e| e[1].as_u64().unwrap() >= order_beta)
+            .unwrap();
         let x = e[2].as_f64().unwrap();
         e[2] = (x + 0.5).into();
     });

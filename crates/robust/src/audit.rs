@@ -258,11 +258,11 @@ impl Loop {
                     )
                 }
             };
-            for j in 0..nw {
-                ws[k * nw + j] = self.delta_ref * wsig[j];
+            for (o, s) in ws[k * nw..(k + 1) * nw].iter_mut().zip(wsig) {
+                *o = self.delta_ref * s;
             }
-            for j in 0..p {
-                es[k * p + j] = emag * esig[j];
+            for (o, s) in es[k * p..(k + 1) * p].iter_mut().zip(esig) {
+                *o = emag * s;
             }
             let enorm = emag.abs();
             if enorm > out.worst_e || enorm.is_nan() {
@@ -290,11 +290,11 @@ impl Loop {
             let lag = (kk - j - 1) % self.horizon + 1;
             let gw = &self.gw[(lag - 1) * q * nw + row * nw..(lag - 1) * q * nw + (row + 1) * nw];
             let ge = &self.ge[(lag - 1) * q * p + row * p..(lag - 1) * q * p + (row + 1) * p];
-            for c in 0..nw {
-                w[j * nw + c] = Self::sign(gw[c]);
+            for (o, g) in w[j * nw..(j + 1) * nw].iter_mut().zip(gw) {
+                *o = Self::sign(*g);
             }
-            for c in 0..p {
-                e[j * p + c] = Self::sign(ge[c]);
+            for (o, g) in e[j * p..(j + 1) * p].iter_mut().zip(ge) {
+                *o = Self::sign(*g);
             }
         }
         (w, e)
@@ -429,16 +429,11 @@ pub fn audit(
                 let start = rng.random_range(0..steps);
                 let (mut w2, mut e2) = (w.clone(), e.clone());
                 let flip_w = rng.random::<bool>();
-                for k in start..(start + len).min(steps) {
-                    if flip_w || nw == 0 {
-                        for j in 0..p {
-                            e2[k * p + j] = -e2[k * p + j];
-                        }
-                    } else {
-                        for j in 0..nw {
-                            w2[k * nw + j] = -w2[k * nw + j];
-                        }
-                    }
+                let end = (start + len).min(steps);
+                if flip_w && nw > 0 {
+                    w2[start * nw..end * nw].iter_mut().for_each(|x| *x = -*x);
+                } else {
+                    e2[start * p..end * p].iter_mut().for_each(|x| *x = -*x);
                 }
                 let o = lp.run(steps, &Policy::Signs { w: &w2, e: &e2 });
                 evals += 1;

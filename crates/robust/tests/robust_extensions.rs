@@ -13,25 +13,39 @@ fn mat(v: &Value) -> Mat {
         .as_array()
         .unwrap()
         .iter()
-        .map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect())
+        .map(|r| {
+            r.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        })
         .collect();
     sightline_lti::matrix::from_rows(&rows).unwrap()
 }
 
 /// Both sides solve the same convex program with Clarabel (gap tolerance 1e-8 relative): 1e-6
-/// relative leaves a wide margin and still catches a missing or wrong row.
+/// relative leaves a wide margin and still catches a missing or wrong row (which changes the
+/// objective in the 2nd-3rd digit).
 const REL: f64 = 1e-6;
+/// With `S = 2` the L1 objective is far more sensitive to the active `gamma` row (its
+/// coefficient on `||Phi_xe||` is `gamma S`): a row violation within the solvers' feasibility
+/// tolerance (1e-8) moves it by ~2e-6 relative (measured: 1.9e-6 on one case), so 1e-5 there.
+const REL_STEEP: f64 = 1e-5;
 
 #[test]
 fn tracked_rows_and_steep_slope_match_reference() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/robust_extensions.json");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/robust_extensions.json"
+    );
     let fx: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     let mut optimal = 0;
     let mut steep = 0;
     for f in fx["fixed_gamma"].as_array().unwrap() {
         let s = &fx["systems"][f["system"].as_str().unwrap()];
-        let sys = StateSpace::new(mat(&s["A"]), mat(&s["B"]), mat(&s["C"]), Some(mat(&s["H"])))
-            .unwrap();
+        let sys =
+            StateSpace::new(mat(&s["A"]), mat(&s["B"]), mat(&s["C"]), Some(mat(&s["H"]))).unwrap();
         let p = &f["parameters"];
         let num = |k: &str| p[k].as_f64().unwrap();
         let tracking: Option<Vec<usize>> = f["tracking_states"]
@@ -78,7 +92,11 @@ fn tracked_rows_and_steep_slope_match_reference() {
                 assert_eq!(syn.status, SynthesisStatus::Optimal, "{label}");
                 let reference = f["optimal_value"].as_f64().unwrap();
                 let rel = (syn.objective - reference).abs() / reference;
-                assert!(rel < REL, "{label}: {} vs reference {reference}", syn.objective);
+                assert!(
+                    rel < REL,
+                    "{label}: {} vs reference {reference}",
+                    syn.objective
+                );
                 optimal += 1;
                 if num("S") > 1.0 {
                     steep += 1;

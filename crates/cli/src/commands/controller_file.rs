@@ -207,11 +207,12 @@ fn check_realisation(
                     ),
                 ));
             }
-            let mut xn = vec![0.0; n];
-            for i in 0..n {
-                xn[i] = (0..n).map(|j| a[(i, j)] * x[j]).sum::<f64>()
-                    + (0..m).map(|j| b[(i, j)] * u[j]).sum::<f64>();
-            }
+            let mut xn: Vec<f64> = (0..n)
+                .map(|i| {
+                    (0..n).map(|j| a[(i, j)] * x[j]).sum::<f64>()
+                        + (0..m).map(|j| b[(i, j)] * u[j]).sum::<f64>()
+                })
+                .collect();
             if col < n && k == 0 {
                 xn[col] += 1.0;
             }
