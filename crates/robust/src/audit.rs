@@ -241,7 +241,7 @@ impl Loop {
             if d.is_nan() || d > out.worst {
                 out.worst = if d.is_nan() { f64::INFINITY } else { d };
             }
-            if !(d <= self.radius) {
+            if d.is_nan() || d > self.radius {
                 out.escaped = true;
             }
             let cap = self.r0 + self.slope * d;

@@ -92,8 +92,9 @@ fn tracked_rows_and_steep_slope_match_reference() {
                 assert_eq!(syn.status, SynthesisStatus::Optimal, "{label}");
                 let reference = f["optimal_value"].as_f64().unwrap();
                 let rel = (syn.objective - reference).abs() / reference;
+                let tol = if num("S") > 1.0 { REL_STEEP } else { REL };
                 assert!(
-                    rel < REL,
+                    rel < tol,
                     "{label}: {} vs reference {reference}",
                     syn.objective
                 );

@@ -27,6 +27,15 @@ fn invalid(field: impl Into<String>, message: impl Into<String>) -> CliError {
     CliError::invalid(field, message)
 }
 
+/// `max` that keeps a NaN (`f64::max` drops it).
+fn nan_max(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else {
+        a.max(b)
+    }
+}
+
 fn max_abs_all(taps: &[Mat]) -> f64 {
     taps.iter()
         .flat_map(|f| f.iter())
@@ -102,7 +111,7 @@ pub fn validate(file: &ControllerFile) -> Result<(), CliError> {
         ("Phi_uw(t+1) = Phi_uw(t) A + Phi_ue(t) C", res.col_uw),
         ("zero lag-0 taps", res.structural),
     ] {
-        if !(v <= tol * scale) {
+        if v.is_nan() || v > tol * scale {
             return Err(invalid(
                 "response",
                 format!(
@@ -189,13 +198,9 @@ fn check_realisation(
             } else {
                 (&r.phi_xe[k], &r.phi_ue[k], "phi_xe", "phi_ue", col - n)
             };
-            let dx = (0..n)
-                .map(|i| (x[i] - px[(i, j)]).abs())
-                .fold(0.0, f64::max);
-            let du = (0..m)
-                .map(|i| (u[i] - pu[(i, j)]).abs())
-                .fold(0.0, f64::max);
-            if !(dx <= tol * scale && du <= tol * scale) {
+            let dx = (0..n).map(|i| (x[i] - px[(i, j)]).abs()).fold(0.0, nan_max);
+            let du = (0..m).map(|i| (u[i] - pu[(i, j)]).abs()).fold(0.0, nan_max);
+            if dx.is_nan() || du.is_nan() || dx.max(du) > tol * scale {
                 return Err(invalid(
                     "state_space",
                     format!(
