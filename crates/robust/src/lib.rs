@@ -28,7 +28,7 @@
 //!
 //! 5. **Robust synthesis** ([`synthesis`], Section 4.3): the waypoint program with its search
 //!    over `gamma`, and the nominal comparison controllers.
-//! 6. **Audit** ([`audit`]): an adversarial search for disturbance and error sequences inside
+//! 6. **Audit** ([`mod@audit`]): an adversarial search for disturbance and error sequences inside
 //!    the theorem's assumptions that tries to break a certificate.
 //! 7. **Necessity** ([`necessity`], Section 4.4): the double-integrator example where the
 //!    robustness condition is also necessary.
