@@ -4,6 +4,7 @@
 use serde_json::Value;
 use sightline_lti::{matrix::from_rows, Mat, StateSpace};
 use sightline_robust::synthesis::*;
+use sightline_robust::RobustError;
 use sightline_robust::Verdict;
 use sightline_sls::{synthesize, SynthesisStatus};
 
@@ -221,6 +222,23 @@ fn invalid_parameters_are_errors() {
     let mut p = problem(50, false, RobustObjective::L1);
     p.model.r0 = f64::NAN;
     assert!(robust_synthesis(&p).is_err());
+    // Issue 7, item 8: objective_flatness was not validated (and documented as 1e-7 while the
+    // default is 1e-8).
+    assert_eq!(SearchSettings::default().objective_flatness, 1e-8);
+    for bad in [f64::NAN, -1e-8, 1.0, f64::INFINITY] {
+        let mut p = problem(50, false, RobustObjective::L1);
+        p.search.objective_flatness = bad;
+        assert!(
+            matches!(
+                p.validate(),
+                Err(RobustError::InvalidParameter {
+                    name: "objective_flatness",
+                    ..
+                })
+            ),
+            "objective_flatness = {bad}"
+        );
+    }
 }
 
 #[test]

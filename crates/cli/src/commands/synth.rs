@@ -202,7 +202,9 @@ pub fn load_controller(path: &std::path::Path) -> Result<ControllerFile, CliErro
         return Err(CliError::Parse {
             path: path.display().to_string(),
             message: format!(
-                "not a sightline-controller v1 file (format '{}', version {})",
+                "not a sightline-controller v1 file (format '{}', version {}); this version reads \
+                 FIR controller files (format_version 1) only: a controller whose closed loop is \
+                 not FIR cannot be certified or audited from its taps",
                 file.format, file.format_version
             ),
         });
