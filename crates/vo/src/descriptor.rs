@@ -1,0 +1,247 @@
+//! 256-bit binary descriptors, Hamming distance, and nearest-neighbour matching with a ratio
+//! test.
+//!
+//! The inner loop (best and second-best distance of one descriptor against many) is compiled
+//! twice: generically, and with the `popcnt` instruction enabled, chosen at run time. Without it
+//! `u64::count_ones` on the baseline x86-64 target is a dozen bit operations; with it one
+//! instruction, which makes brute-force matching about 3x faster.
+
+use serde::{Deserialize, Serialize};
+
+/// A 256-bit binary descriptor (bit `i` in word `i / 64`, bit `i % 64`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+pub struct Descriptor(pub [u64; 4]);
+
+impl Descriptor {
+    /// Hamming distance (number of differing bits, 0..=256).
+    #[inline(always)]
+    pub fn distance(&self, other: &Descriptor) -> u32 {
+        (self.0[0] ^ other.0[0]).count_ones()
+            + (self.0[1] ^ other.0[1]).count_ones()
+            + (self.0[2] ^ other.0[2]).count_ones()
+            + (self.0[3] ^ other.0[3]).count_ones()
+    }
+
+    /// Bit `i` (0..256).
+    pub fn bit(&self, i: usize) -> bool {
+        (self.0[i / 64] >> (i % 64)) & 1 == 1
+    }
+}
+
+/// Best and second-best match of one descriptor in a set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TwoNearest {
+    /// Index of the nearest descriptor (`usize::MAX` if the set is empty).
+    pub index: usize,
+    /// Its distance (`u32::MAX` if the set is empty).
+    pub best: u32,
+    /// Distance of the second nearest (`u32::MAX` if there is none).
+    pub second: u32,
+}
+
+#[inline(always)]
+fn two_nearest_generic<I: Iterator<Item = (usize, Descriptor)>>(
+    q: &Descriptor,
+    it: I,
+) -> TwoNearest {
+    let mut r = TwoNearest {
+        index: usize::MAX,
+        best: u32::MAX,
+        second: u32::MAX,
+    };
+    for (i, d) in it {
+        let dist = q.distance(&d);
+        if dist < r.best {
+            r.second = r.best;
+            r.best = dist;
+            r.index = i;
+        } else if dist < r.second {
+            r.second = dist;
+        }
+    }
+    r
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "popcnt")]
+fn two_nearest_popcnt(q: &Descriptor, set: &[Descriptor]) -> TwoNearest {
+    two_nearest_generic(q, set.iter().copied().enumerate())
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "popcnt")]
+fn two_nearest_indexed_popcnt(q: &Descriptor, set: &[Descriptor], idx: &[u32]) -> TwoNearest {
+    two_nearest_generic(q, idx.iter().map(|&i| (i as usize, set[i as usize])))
+}
+
+/// The two nearest descriptors of `q` in `set` (ties: the lowest index wins).
+pub fn two_nearest(q: &Descriptor, set: &[Descriptor]) -> TwoNearest {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("popcnt") {
+            // SAFETY: the CPU supports popcnt (checked just above), the only requirement of
+            // the target-feature function; it is otherwise ordinary safe code.
+            return unsafe { two_nearest_popcnt(q, set) };
+        }
+    }
+    two_nearest_generic(q, set.iter().copied().enumerate())
+}
+
+/// The two nearest descriptors of `q` among `set[i]` for `i` in `idx` (indices into `set`,
+/// which must be in range).
+pub fn two_nearest_among(q: &Descriptor, set: &[Descriptor], idx: &[u32]) -> TwoNearest {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("popcnt") {
+            // SAFETY: as in `two_nearest`.
+            return unsafe { two_nearest_indexed_popcnt(q, set, idx) };
+        }
+    }
+    two_nearest_generic(q, idx.iter().map(|&i| (i as usize, set[i as usize])))
+}
+
+/// Matching settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MatchSettings {
+    /// Lowe's ratio test: keep a match when `best < ratio * second` (default 0.8).
+    pub ratio: f64,
+    /// Largest accepted Hamming distance of a match (default 64 of 256 bits).
+    pub max_distance: u32,
+}
+
+impl Default for MatchSettings {
+    fn default() -> Self {
+        Self {
+            ratio: 0.8,
+            max_distance: 64,
+        }
+    }
+}
+
+/// A match between query feature `query` and train feature `train`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Match {
+    /// Index in the query set.
+    pub query: usize,
+    /// Index in the train set.
+    pub train: usize,
+    /// Hamming distance.
+    pub distance: u32,
+}
+
+/// `true` when `t` passes the ratio test and the distance threshold.
+#[inline]
+pub fn accept(t: &TwoNearest, s: &MatchSettings) -> bool {
+    t.index != usize::MAX
+        && t.best <= s.max_distance
+        && (t.second == u32::MAX || (t.best as f64) < s.ratio * t.second as f64)
+}
+
+/// Keeps at most one match per train feature (the one with the smallest distance; ties: the
+/// smallest query index), in query order.
+pub fn unique_by_train(mut matches: Vec<Match>, n_train: usize) -> Vec<Match> {
+    let mut best: Vec<(u32, usize)> = vec![(u32::MAX, usize::MAX); n_train];
+    for m in &matches {
+        let b = &mut best[m.train];
+        if (m.distance, m.query) < *b {
+            *b = (m.distance, m.query);
+        }
+    }
+    matches.retain(|m| best[m.train].1 == m.query);
+    matches
+}
+
+/// Brute-force matching of every query descriptor against every train descriptor, ratio test,
+/// distance threshold, one match per train feature.
+pub fn match_brute_force(
+    query: &[Descriptor],
+    train: &[Descriptor],
+    s: &MatchSettings,
+) -> Vec<Match> {
+    let mut out = Vec::new();
+    for (qi, q) in query.iter().enumerate() {
+        let t = two_nearest(q, train);
+        if accept(&t, s) {
+            out.push(Match {
+                query: qi,
+                train: t.index,
+                distance: t.best,
+            });
+        }
+    }
+    unique_by_train(out, train.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn random_set(n: usize, seed: u64) -> Vec<Descriptor> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        (0..n)
+            .map(|_| Descriptor([rng.random(), rng.random(), rng.random(), rng.random()]))
+            .collect()
+    }
+
+    #[test]
+    fn distance_counts_differing_bits() {
+        let a = Descriptor([0, 0, 0, 0]);
+        let b = Descriptor([u64::MAX, 1, 0b1010, 1 << 63]);
+        assert_eq!(a.distance(&b), 64 + 1 + 2 + 1);
+        let bits = (0..256).filter(|&i| b.bit(i)).count();
+        assert_eq!(bits as u32, a.distance(&b));
+    }
+
+    #[test]
+    fn two_nearest_agrees_with_a_naive_scan() {
+        let set = random_set(300, 1);
+        let qs = random_set(20, 2);
+        for q in &qs {
+            let t = two_nearest(q, &set);
+            // Naive: sort all distances.
+            let mut d: Vec<(u32, usize)> = set
+                .iter()
+                .enumerate()
+                .map(|(i, s)| ((0..256).filter(|&k| q.bit(k) != s.bit(k)).count() as u32, i))
+                .collect();
+            d.sort();
+            assert_eq!((t.best, t.index, t.second), (d[0].0, d[0].1, d[1].0));
+            let idx: Vec<u32> = (0..300).step_by(3).collect();
+            let ta = two_nearest_among(q, &set, &idx);
+            let mut e: Vec<(u32, usize)> = d.iter().copied().filter(|&(_, i)| i % 3 == 0).collect();
+            e.sort();
+            assert_eq!((ta.best, ta.index, ta.second), (e[0].0, e[0].1, e[1].0));
+        }
+    }
+
+    #[test]
+    fn corrupted_copies_are_matched_back() {
+        // Train: random descriptors; query: copies with 10 bits flipped, shuffled. Random
+        // descriptors are ~128 bits apart, so the ratio test accepts every copy.
+        let train = random_set(500, 3);
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let mut query = Vec::new();
+        let mut truth = Vec::new();
+        for (i, d) in train.iter().enumerate().step_by(2) {
+            let mut q = *d;
+            for _ in 0..10 {
+                let b: usize = rng.random_range(0..256);
+                q.0[b / 64] ^= 1 << (b % 64);
+            }
+            query.push(q);
+            truth.push(i);
+        }
+        let m = match_brute_force(&query, &train, &MatchSettings::default());
+        assert_eq!(m.len(), query.len());
+        for mm in &m {
+            assert_eq!(mm.train, truth[mm.query]);
+            assert!(mm.distance <= 10);
+        }
+        // An unrelated query set is rejected by the distance threshold.
+        let other = random_set(200, 5);
+        assert!(match_brute_force(&other, &train, &MatchSettings::default()).is_empty());
+    }
+}

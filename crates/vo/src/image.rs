@@ -1,0 +1,223 @@
+//! A minimal 8-bit grayscale image (row-major) with the two filters ORB needs: bilinear
+//! resampling (the scale pyramid) and a 7x7 Gaussian blur (sigma 2, smoothing before BRIEF).
+
+use crate::error::VoError;
+
+/// An 8-bit grayscale image, row-major, `data[y * width + x]`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct GrayImage {
+    width: usize,
+    height: usize,
+    data: Vec<u8>,
+}
+
+impl GrayImage {
+    /// Wraps a buffer of `width * height` values.
+    pub fn new(width: usize, height: usize, data: Vec<u8>) -> Result<Self, VoError> {
+        if data.len() != width * height {
+            return Err(VoError::ImageSize {
+                what: "grayscale image",
+                width,
+                height,
+                channels: 1,
+                expected: width * height,
+                got: data.len(),
+            });
+        }
+        Ok(Self {
+            width,
+            height,
+            data,
+        })
+    }
+
+    /// Luma (ITU-R BT.601 weights `0.299, 0.587, 0.114`, in fixed point) of an interleaved RGB
+    /// buffer of `3 * width * height` bytes.
+    pub fn from_rgb(width: usize, height: usize, rgb: &[u8]) -> Result<Self, VoError> {
+        if rgb.len() != 3 * width * height {
+            return Err(VoError::ImageSize {
+                what: "RGB image",
+                width,
+                height,
+                channels: 3,
+                expected: 3 * width * height,
+                got: rgb.len(),
+            });
+        }
+        let data = rgb
+            .chunks_exact(3)
+            .map(|p| ((p[0] as u32 * 77 + p[1] as u32 * 150 + p[2] as u32 * 29 + 128) >> 8) as u8)
+            .collect();
+        Ok(Self {
+            width,
+            height,
+            data,
+        })
+    }
+
+    /// Width in pixels.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Height in pixels.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// The pixels, row-major.
+    pub fn as_slice(&self) -> &[u8] {
+        &self.data
+    }
+
+    /// The pixel at column `x`, row `y` (panics outside the image, like slice indexing).
+    #[inline]
+    pub fn get(&self, x: usize, y: usize) -> u8 {
+        self.data[y * self.width + x]
+    }
+
+    /// Bilinear resampling to `width x height` (pixel centres aligned, as OpenCV's
+    /// `INTER_LINEAR`: source coordinate `(x + 0.5) * sx - 0.5`). Both sizes must be >= 1.
+    pub fn resize_bilinear(&self, width: usize, height: usize) -> GrayImage {
+        let width = width.max(1);
+        let height = height.max(1);
+        let sx = self.width as f32 / width as f32;
+        let sy = self.height as f32 / height as f32;
+        // Horizontal taps once per column: (left index, weight of the right neighbour in 1/256).
+        let cols: Vec<(usize, u32)> = (0..width)
+            .map(|x| {
+                let fx = ((x as f32 + 0.5) * sx - 0.5).max(0.0);
+                let x0 = (fx.floor() as usize).min(self.width - 1);
+                let w = ((fx - x0 as f32) * 256.0).round() as u32;
+                (x0, w.min(256))
+            })
+            .collect();
+        let mut out = vec![0u8; width * height];
+        let mut row0 = vec![0u32; width];
+        let mut row1 = vec![0u32; width];
+        for y in 0..height {
+            let fy = ((y as f32 + 0.5) * sy - 0.5).max(0.0);
+            let y0 = (fy.floor() as usize).min(self.height - 1);
+            let y1 = (y0 + 1).min(self.height - 1);
+            let wy = (((fy - y0 as f32) * 256.0).round() as u32).min(256);
+            let src0 = &self.data[y0 * self.width..(y0 + 1) * self.width];
+            let src1 = &self.data[y1 * self.width..(y1 + 1) * self.width];
+            for (x, &(x0, wx)) in cols.iter().enumerate() {
+                let x1 = (x0 + 1).min(self.width - 1);
+                row0[x] = src0[x0] as u32 * (256 - wx) + src0[x1] as u32 * wx;
+                row1[x] = src1[x0] as u32 * (256 - wx) + src1[x1] as u32 * wx;
+            }
+            let dst = &mut out[y * width..(y + 1) * width];
+            for ((d, &a), &b) in dst.iter_mut().zip(&row0).zip(&row1) {
+                *d = ((a * (256 - wy) + b * wy + (1 << 15)) >> 16) as u8;
+            }
+        }
+        GrayImage {
+            width,
+            height,
+            data: out,
+        }
+    }
+
+    /// 7x7 Gaussian blur with `sigma = 2` (separable, fixed-point weights summing to 2^12,
+    /// borders replicated): the smoothing ORB applies before comparing BRIEF pairs.
+    pub fn gaussian_blur_7(&self) -> GrayImage {
+        // Weights exp(-k^2 / 8), k = -3..3, scaled so they sum to 4096.
+        const K: [u32; 7] = [287, 537, 781, 886, 781, 537, 287];
+        let (w, h) = (self.width, self.height);
+        let clamp = |i: isize, n: usize| i.clamp(0, n as isize - 1) as usize;
+        let mut tmp = vec![0u32; w * h];
+        for y in 0..h {
+            let src = &self.data[y * w..(y + 1) * w];
+            let dst = &mut tmp[y * w..(y + 1) * w];
+            for (x, d) in dst.iter_mut().enumerate() {
+                let mut s = 0u32;
+                if x >= 3 && x + 3 < w {
+                    for (k, &kw) in K.iter().enumerate() {
+                        s += src[x + k - 3] as u32 * kw;
+                    }
+                } else {
+                    for (k, &kw) in K.iter().enumerate() {
+                        s += src[clamp(x as isize + k as isize - 3, w)] as u32 * kw;
+                    }
+                }
+                *d = s;
+            }
+        }
+        let mut out = vec![0u8; w * h];
+        for y in 0..h {
+            let rows: [usize; 7] = std::array::from_fn(|k| clamp(y as isize + k as isize - 3, h));
+            let dst = &mut out[y * w..(y + 1) * w];
+            for (x, d) in dst.iter_mut().enumerate() {
+                let mut s = 0u64;
+                for (k, &kw) in K.iter().enumerate() {
+                    s += tmp[rows[k] * w + x] as u64 * kw as u64;
+                }
+                *d = ((s + (1 << 23)) >> 24) as u8;
+            }
+        }
+        GrayImage {
+            width: w,
+            height: h,
+            data: out,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blur_preserves_a_constant_image() {
+        let img = GrayImage::new(20, 10, vec![137; 200]).unwrap();
+        assert!(img.gaussian_blur_7().as_slice().iter().all(|&v| v == 137));
+        let r = img.resize_bilinear(13, 7);
+        assert_eq!((r.width(), r.height()), (13, 7));
+        assert!(r.as_slice().iter().all(|&v| v == 137));
+    }
+
+    #[test]
+    fn gaussian_weights_sum_to_one_in_fixed_point() {
+        // The integer weights must be the normalised Gaussian exp(-k^2/8) to within rounding.
+        let w: Vec<f64> = (-3..=3)
+            .map(|k: i32| (-(k * k) as f64 / 8.0).exp())
+            .collect();
+        let s: f64 = w.iter().sum();
+        let k = [287u32, 537, 781, 886, 781, 537, 287];
+        assert_eq!(k.iter().sum::<u32>(), 4096);
+        for (a, b) in w.iter().zip(k) {
+            assert!((a / s * 4096.0 - b as f64).abs() < 1.0);
+        }
+    }
+
+    #[test]
+    fn resize_of_a_ramp_is_a_ramp() {
+        // A horizontal ramp v = 2x resampled by 1/2 samples the ramp at source x = 2x' + 0.5.
+        let w = 64;
+        let data: Vec<u8> = (0..w * 4).map(|i| (2 * (i % w)) as u8).collect();
+        let img = GrayImage::new(w, 4, data).unwrap();
+        let r = img.resize_bilinear(32, 2);
+        for x in 1..31 {
+            let expect = 2.0 * (2.0 * x as f64 + 0.5);
+            assert!(
+                (r.get(x, 1) as f64 - expect).abs() <= 1.0,
+                "x {x}: {}",
+                r.get(x, 1)
+            );
+        }
+    }
+
+    #[test]
+    fn wrong_sizes_are_typed_errors() {
+        assert!(matches!(
+            GrayImage::new(3, 3, vec![0; 8]),
+            Err(VoError::ImageSize {
+                expected: 9,
+                got: 8,
+                ..
+            })
+        ));
+        assert!(GrayImage::from_rgb(2, 2, &[0; 11]).is_err());
+    }
+}

@@ -1,0 +1,686 @@
+//! ORB features as ORB-SLAM extracts them (Mur-Artal et al.; Rublee et al. 2011): a scale
+//! pyramid, FAST-9 corners with a per-cell fallback threshold, keypoints spread over each level,
+//! orientation by intensity centroid, steered BRIEF (256 bits) on the smoothed level.
+//!
+//! Steps, for an image of `W x H` and `n_features` keypoints:
+//!
+//! 1. **Pyramid**: level `l` has scale `s_l = scale_factor^l` and size `round(W / s_l) x
+//!    round(H / s_l)`, resampled bilinearly from level `l - 1`; level `l` is asked for
+//!    `n_l = n_features (1 - f) f^l / (1 - f^L)` keypoints, `f = 1 / scale_factor`.
+//! 2. **FAST-9**: a pixel `c` is a corner at threshold `t` when 9 contiguous pixels of the
+//!    radius-3 Bresenham circle are all brighter than `c + t` or all darker than `c - t`. The
+//!    level is cut into cells of `cell_size` pixels; each cell is searched at `fast_threshold`
+//!    and, if it yields no corner, again at `fast_min_threshold` (texture-poor cells still give
+//!    keypoints). Corners are scored by the FAST score (the largest `t` at which they remain
+//!    corners) and non-maxima in 3x3 are suppressed.
+//! 3. **Distribution**: the level is cut into about `n_l` square buckets; the strongest corner
+//!    of every bucket is kept first, then the second strongest of every bucket, and so on until
+//!    `n_l` are kept (a grid variant of ORB-SLAM's quadtree: the same effect, keypoints spread
+//!    over the whole image instead of piling up on the most textured region).
+//! 4. **Orientation**: `theta = atan2(m01, m10)` with the moments `m_pq = sum x^p y^q I(x, y)`
+//!    over the disc of radius 15 around the keypoint (intensity centroid).
+//! 5. **Descriptor**: the level is smoothed by a 7x7 Gaussian (sigma 2); bit `i` is
+//!    `I(R(theta) a_i) < I(R(theta) b_i)` for the 256 point pairs `(a_i, b_i)` of a fixed
+//!    pattern (drawn once from an isotropic Gaussian with sigma `31/5`, clipped to `[-13, 13]`,
+//!    by a ChaCha8 generator with seed [`PATTERN_SEED`]), rotated by the keypoint's angle.
+//!
+//! Keypoint coordinates are reported at level 0 (`x_0 = x_l s_l`, pixel centres at integers).
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::descriptor::Descriptor;
+use crate::error::{check_positive, VoError};
+use crate::image::GrayImage;
+
+/// Seed of the ChaCha8 generator that draws the BRIEF test pattern (fixed: descriptors of two
+/// runs, or of the database and a query, are comparable only with the same pattern).
+pub const PATTERN_SEED: u64 = 0x0_5eed_b41e_f000;
+
+/// Pixels kept clear of each level's border (the steered pattern reaches radius
+/// `13 sqrt 2 < 19`, the orientation disc radius 15).
+pub const EDGE_THRESHOLD: usize = 19;
+
+/// Radius of the orientation disc.
+const HALF_PATCH: i32 = 15;
+
+/// ORB settings (defaults: the values of the authors' follow-up code, ORB-SLAM's pyramid).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OrbSettings {
+    /// Keypoints per image (default 3500).
+    pub n_features: usize,
+    /// Pyramid scale step (default 1.2).
+    pub scale_factor: f64,
+    /// Pyramid levels (default 8).
+    pub n_levels: usize,
+    /// FAST threshold tried first in every cell (default 15).
+    pub fast_threshold: u8,
+    /// FAST threshold for cells without a corner at `fast_threshold` (default 5).
+    pub fast_min_threshold: u8,
+    /// Side of the FAST cells in pixels of the level (default 30).
+    pub cell_size: usize,
+}
+
+impl Default for OrbSettings {
+    fn default() -> Self {
+        Self {
+            n_features: 3500,
+            scale_factor: 1.2,
+            n_levels: 8,
+            fast_threshold: 15,
+            fast_min_threshold: 5,
+            cell_size: 30,
+        }
+    }
+}
+
+impl OrbSettings {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), VoError> {
+        if self.n_features == 0 {
+            return Err(VoError::InvalidParameter {
+                name: "n_features",
+                value: 0.0,
+                expected: "an integer >= 1",
+            });
+        }
+        check_positive("scale_factor", self.scale_factor - 1.0).map_err(|_| {
+            VoError::InvalidParameter {
+                name: "scale_factor",
+                value: self.scale_factor,
+                expected: "a finite number > 1",
+            }
+        })?;
+        if self.n_levels == 0 || self.n_levels > 32 {
+            return Err(VoError::InvalidParameter {
+                name: "n_levels",
+                value: self.n_levels as f64,
+                expected: "an integer in 1..=32",
+            });
+        }
+        if self.fast_threshold == 0 || self.fast_min_threshold == 0 {
+            return Err(VoError::InvalidParameter {
+                name: "fast_threshold",
+                value: self.fast_threshold.min(self.fast_min_threshold) as f64,
+                expected: "thresholds >= 1",
+            });
+        }
+        if self.fast_min_threshold > self.fast_threshold {
+            return Err(VoError::InvalidParameter {
+                name: "fast_min_threshold",
+                value: self.fast_min_threshold as f64,
+                expected: "a value <= fast_threshold",
+            });
+        }
+        if self.cell_size < 8 {
+            return Err(VoError::InvalidParameter {
+                name: "cell_size",
+                value: self.cell_size as f64,
+                expected: "an integer >= 8",
+            });
+        }
+        Ok(())
+    }
+
+    /// Scale of each level, `scale_factor^l`.
+    pub fn scales(&self) -> Vec<f64> {
+        (0..self.n_levels)
+            .map(|l| self.scale_factor.powi(l as i32))
+            .collect()
+    }
+
+    /// Keypoints asked of each level: a geometric series in `1 / scale_factor` summing to
+    /// `n_features` (the last level takes the remainder).
+    pub fn features_per_level(&self) -> Vec<usize> {
+        let f = 1.0 / self.scale_factor;
+        let l = self.n_levels;
+        let mut per = vec![0usize; l];
+        let mut want = self.n_features as f64 * (1.0 - f) / (1.0 - f.powi(l as i32));
+        let mut sum = 0;
+        for slot in per.iter_mut().take(l - 1) {
+            *slot = want.round() as usize;
+            sum += *slot;
+            want *= f;
+        }
+        per[l - 1] = self.n_features.saturating_sub(sum);
+        per
+    }
+}
+
+/// One keypoint.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Keypoint {
+    /// Column at level 0 (pixel centres at integers).
+    pub x: f32,
+    /// Row at level 0.
+    pub y: f32,
+    /// Orientation in radians (image axes: x right, y down).
+    pub angle: f32,
+    /// FAST score.
+    pub response: f32,
+    /// Pyramid level it was detected at.
+    pub octave: u8,
+}
+
+/// The keypoints and descriptors of one image (same order).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Features {
+    /// Keypoints.
+    pub keypoints: Vec<Keypoint>,
+    /// Their descriptors.
+    pub descriptors: Vec<Descriptor>,
+}
+
+impl Features {
+    /// Number of features.
+    pub fn len(&self) -> usize {
+        self.keypoints.len()
+    }
+
+    /// `true` without features.
+    pub fn is_empty(&self) -> bool {
+        self.keypoints.is_empty()
+    }
+}
+
+/// An ORB extractor: the settings plus the precomputed test pattern and disc bounds.
+#[derive(Debug, Clone)]
+pub struct OrbExtractor {
+    settings: OrbSettings,
+    pattern: Vec<[i8; 4]>,
+    /// `umax[v]`: half-width of the orientation disc at row offset `v`.
+    umax: Vec<i32>,
+}
+
+/// The 16 offsets of the radius-3 Bresenham circle, clockwise from the top.
+const CIRCLE: [(i32, i32); 16] = [
+    (0, -3),
+    (1, -3),
+    (2, -2),
+    (3, -1),
+    (3, 0),
+    (3, 1),
+    (2, 2),
+    (1, 3),
+    (0, 3),
+    (-1, 3),
+    (-2, 2),
+    (-3, 1),
+    (-3, 0),
+    (-3, -1),
+    (-2, -2),
+    (-1, -3),
+];
+
+/// `true` if the 16-bit circular mask holds 9 contiguous set bits.
+#[inline]
+fn has_arc9(mask: u32) -> bool {
+    let m = mask | (mask << 16);
+    let a = m & (m >> 1); // runs of 2
+    let b = a & (a >> 2); // runs of 4
+    let c = b & (b >> 4); // runs of 8
+    (c & (m >> 8)) != 0 // runs of 9
+}
+
+impl OrbExtractor {
+    /// An extractor for `settings` (validated).
+    pub fn new(settings: OrbSettings) -> Result<Self, VoError> {
+        settings.validate()?;
+        Ok(Self {
+            settings,
+            pattern: brief_pattern(PATTERN_SEED),
+            umax: disc_bounds(HALF_PATCH),
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &OrbSettings {
+        &self.settings
+    }
+
+    /// The 256 test pairs `[ax, ay, bx, by]` (unrotated).
+    pub fn pattern(&self) -> &[[i8; 4]] {
+        &self.pattern
+    }
+
+    /// The image pyramid (level 0 is the image itself).
+    pub fn pyramid(&self, image: &GrayImage) -> Vec<GrayImage> {
+        let scales = self.settings.scales();
+        let mut levels = Vec::with_capacity(scales.len());
+        levels.push(image.clone());
+        for &s in &scales[1..] {
+            let w = (image.width() as f64 / s).round() as usize;
+            let h = (image.height() as f64 / s).round() as usize;
+            if w < 2 * EDGE_THRESHOLD + 8 || h < 2 * EDGE_THRESHOLD + 8 {
+                break;
+            }
+            let prev = levels.last().expect("level 0 is present");
+            levels.push(prev.resize_bilinear(w, h));
+        }
+        levels
+    }
+
+    /// Detects keypoints and computes their descriptors.
+    pub fn extract(&self, image: &GrayImage) -> Result<Features, VoError> {
+        let min = 2 * EDGE_THRESHOLD + 8;
+        if image.width() < min || image.height() < min {
+            return Err(VoError::ImageTooSmall {
+                width: image.width(),
+                height: image.height(),
+                min,
+            });
+        }
+        let pyramid = self.pyramid(image);
+        let per_level = self.settings.features_per_level();
+        let scales = self.settings.scales();
+        let mut out = Features::default();
+        for (level, img) in pyramid.iter().enumerate() {
+            let corners = self.detect_level(img);
+            let kept = distribute(corners, img.width(), img.height(), per_level[level]);
+            if kept.is_empty() {
+                continue;
+            }
+            let blurred = img.gaussian_blur_7();
+            let s = scales[level] as f32;
+            for c in kept {
+                let angle = self.intensity_centroid_angle(img, c.x, c.y);
+                let d = self.describe(&blurred, c.x, c.y, angle);
+                out.keypoints.push(Keypoint {
+                    x: c.x as f32 * s,
+                    y: c.y as f32 * s,
+                    angle,
+                    response: c.score as f32,
+                    octave: level as u8,
+                });
+                out.descriptors.push(d);
+            }
+        }
+        Ok(out)
+    }
+
+    /// FAST-9 corners of one level with the per-cell fallback threshold, scored and 3x3
+    /// non-maximum suppressed, inside `[EDGE_THRESHOLD, size - EDGE_THRESHOLD)`.
+    fn detect_level(&self, img: &GrayImage) -> Vec<Corner> {
+        let (w, h) = (img.width(), img.height());
+        let (x0, x1) = (EDGE_THRESHOLD, w - EDGE_THRESHOLD);
+        let (y0, y1) = (EDGE_THRESHOLD, h - EDGE_THRESHOLD);
+        let cell = self.settings.cell_size;
+        let ncx = (x1 - x0).div_ceil(cell);
+        let ncy = (y1 - y0).div_ceil(cell);
+        // Score map (0 = not a corner) for the suppression.
+        let mut score = vec![0u8; w * h];
+        let mut cands: Vec<(usize, usize)> = Vec::new();
+        let offsets: [isize; 16] =
+            std::array::from_fn(|i| CIRCLE[i].1 as isize * w as isize + CIRCLE[i].0 as isize);
+        let data = img.as_slice();
+        let mut cell_has = vec![false; ncx * ncy];
+        let t = self.settings.fast_threshold;
+        let mut row_cands = Vec::with_capacity(w);
+        for y in y0..y1 {
+            fast_row(data, w, y, x0, x1, t, &offsets, &mut row_cands);
+            for &x in &row_cands {
+                let s = fast_score(data, y * w + x, &offsets, t);
+                score[y * w + x] = s;
+                cands.push((x, y));
+                cell_has[((y - y0) / cell) * ncx + (x - x0) / cell] = true;
+            }
+        }
+        let tmin = self.settings.fast_min_threshold;
+        if tmin < t {
+            for cy in 0..ncy {
+                for cx in 0..ncx {
+                    if cell_has[cy * ncx + cx] {
+                        continue;
+                    }
+                    let (ya, yb) = (y0 + cy * cell, (y0 + (cy + 1) * cell).min(y1));
+                    let (xa, xb) = (x0 + cx * cell, (x0 + (cx + 1) * cell).min(x1));
+                    for y in ya..yb {
+                        fast_row(data, w, y, xa, xb, tmin, &offsets, &mut row_cands);
+                        for &x in &row_cands {
+                            score[y * w + x] = fast_score(data, y * w + x, &offsets, tmin);
+                            cands.push((x, y));
+                        }
+                    }
+                }
+            }
+        }
+        // 3x3 non-maximum suppression (ties: keep the first in raster order).
+        let mut corners = Vec::with_capacity(cands.len() / 2);
+        for &(x, y) in &cands {
+            let s = score[y * w + x];
+            let mut is_max = true;
+            'n: for dy in -1isize..=1 {
+                for dx in -1isize..=1 {
+                    if dx == 0 && dy == 0 {
+                        continue;
+                    }
+                    let j = ((y as isize + dy) as usize) * w + (x as isize + dx) as usize;
+                    let sj = score[j];
+                    let earlier = dy < 0 || (dy == 0 && dx < 0);
+                    if sj > s || (sj == s && earlier) {
+                        is_max = false;
+                        break 'n;
+                    }
+                }
+            }
+            if is_max {
+                corners.push(Corner {
+                    x: x as u16,
+                    y: y as u16,
+                    score: s,
+                });
+            }
+        }
+        corners
+    }
+
+    /// Intensity-centroid orientation at `(x, y)` of `img` (radians).
+    fn intensity_centroid_angle(&self, img: &GrayImage, x: u16, y: u16) -> f32 {
+        let w = img.width() as isize;
+        let data = img.as_slice();
+        let c = y as isize * w + x as isize;
+        let (mut m01, mut m10) = (0i64, 0i64);
+        for u in -HALF_PATCH..=HALF_PATCH {
+            m10 += u as i64 * data[(c + u as isize) as usize] as i64;
+        }
+        for v in 1..=HALF_PATCH {
+            let d = self.umax[v as usize];
+            let mut vsum = 0i64;
+            for u in -d..=d {
+                let plus = data[(c + (v as isize) * w + u as isize) as usize] as i64;
+                let minus = data[(c - (v as isize) * w + u as isize) as usize] as i64;
+                vsum += plus - minus;
+                m10 += u as i64 * (plus + minus);
+            }
+            m01 += v as i64 * vsum;
+        }
+        (m01 as f32).atan2(m10 as f32)
+    }
+
+    /// Steered BRIEF at `(x, y)` of the smoothed level.
+    fn describe(&self, blurred: &GrayImage, x: u16, y: u16, angle: f32) -> Descriptor {
+        let w = blurred.width() as isize;
+        let data = blurred.as_slice();
+        let c = y as isize * w + x as isize;
+        let (sn, cs) = angle.sin_cos();
+        let at = |px: i8, py: i8| -> u8 {
+            let (px, py) = (px as f32, py as f32);
+            let rx = (px * cs - py * sn).round() as isize;
+            let ry = (px * sn + py * cs).round() as isize;
+            data[(c + ry * w + rx) as usize]
+        };
+        let mut words = [0u64; 4];
+        for (i, p) in self.pattern.iter().enumerate() {
+            if at(p[0], p[1]) < at(p[2], p[3]) {
+                words[i / 64] |= 1u64 << (i % 64);
+            }
+        }
+        Descriptor(words)
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Corner {
+    x: u16,
+    y: u16,
+    score: u8,
+}
+
+/// Candidates of row `y` in `[xa, xb)`: pixels passing the compass test (at least 2 of the
+/// circle's pixels 0, 4, 8, 12 beyond the threshold on the same side, necessary for a 9-arc),
+/// then the full arc test. Written as plain slice arithmetic so the first pass vectorises.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn fast_row(
+    data: &[u8],
+    w: usize,
+    y: usize,
+    xa: usize,
+    xb: usize,
+    t: u8,
+    offsets: &[isize; 16],
+    out: &mut Vec<usize>,
+) {
+    out.clear();
+    let row = &data[y * w + xa..y * w + xb];
+    let up = &data[(y - 3) * w + xa..(y - 3) * w + xb];
+    let down = &data[(y + 3) * w + xa..(y + 3) * w + xb];
+    let left = &data[y * w + xa - 3..y * w + xb - 3];
+    let right = &data[y * w + xa + 3..y * w + xb + 3];
+    const CHUNK: usize = 64;
+    let n = row.len();
+    let mut start = 0;
+    while start < n {
+        let end = (start + CHUNK).min(n);
+        let mut flags = [0u8; CHUNK];
+        for i in start..end {
+            let c = row[i];
+            let hi = c.saturating_add(t);
+            let lo = c.saturating_sub(t);
+            let b = (up[i] > hi) as u8
+                + (down[i] > hi) as u8
+                + (left[i] > hi) as u8
+                + (right[i] > hi) as u8;
+            let d = (up[i] < lo) as u8
+                + (down[i] < lo) as u8
+                + (left[i] < lo) as u8
+                + (right[i] < lo) as u8;
+            flags[i - start] = ((b >= 2) | (d >= 2)) as u8;
+        }
+        for (k, &f) in flags[..end - start].iter().enumerate() {
+            if f != 0 {
+                let x = xa + start + k;
+                let p = y * w + x;
+                let (bm, dm) = arc_masks(data, p, offsets, t);
+                if has_arc9(bm) || has_arc9(dm) {
+                    out.push(x);
+                }
+            }
+        }
+        start = end;
+    }
+}
+
+/// Brighter / darker masks of the circle around `data[p]` at threshold `t`.
+#[inline]
+fn arc_masks(data: &[u8], p: usize, offsets: &[isize; 16], t: u8) -> (u32, u32) {
+    let c = data[p];
+    let hi = c.saturating_add(t);
+    let lo = c.saturating_sub(t);
+    let (mut bm, mut dm) = (0u32, 0u32);
+    for (i, &o) in offsets.iter().enumerate() {
+        let v = data[(p as isize + o) as usize];
+        bm |= ((v > hi) as u32) << i;
+        dm |= ((v < lo) as u32) << i;
+    }
+    (bm, dm)
+}
+
+/// FAST score: the largest threshold at which the pixel is still a corner (>= `t`), by
+/// bisection on the arc test.
+fn fast_score(data: &[u8], p: usize, offsets: &[isize; 16], t: u8) -> u8 {
+    let (mut lo, mut hi) = (t as u16, 255u16); // corner at lo; find the largest
+    while lo < hi {
+        let mid = (lo + hi).div_ceil(2);
+        let (bm, dm) = arc_masks(data, p, offsets, mid as u8);
+        if has_arc9(bm) || has_arc9(dm) {
+            lo = mid;
+        } else {
+            hi = mid - 1;
+        }
+    }
+    lo as u8
+}
+
+/// Keeps `n` corners spread over a `w x h` level: about `n` square buckets, the strongest of
+/// every bucket first, then the second strongest, ... (ties by position, deterministic).
+fn distribute(mut corners: Vec<Corner>, w: usize, h: usize, n: usize) -> Vec<Corner> {
+    if corners.len() <= n {
+        return corners;
+    }
+    if n == 0 {
+        return Vec::new();
+    }
+    let area = ((w - 2 * EDGE_THRESHOLD) * (h - 2 * EDGE_THRESHOLD)) as f64;
+    let side = (area / n as f64).sqrt().max(1.0);
+    let nbx = ((w - 2 * EDGE_THRESHOLD) as f64 / side).ceil().max(1.0) as usize;
+    let bucket = |c: &Corner| -> usize {
+        let bx = (((c.x as usize - EDGE_THRESHOLD) as f64) / side) as usize;
+        let by = (((c.y as usize - EDGE_THRESHOLD) as f64) / side) as usize;
+        by * nbx + bx.min(nbx - 1)
+    };
+    // Sort by (bucket, score desc, y, x); the rank inside the bucket follows.
+    corners.sort_by(|a, b| {
+        bucket(a)
+            .cmp(&bucket(b))
+            .then(b.score.cmp(&a.score))
+            .then(a.y.cmp(&b.y))
+            .then(a.x.cmp(&b.x))
+    });
+    let mut ranked: Vec<(u32, u8, Corner)> = Vec::with_capacity(corners.len());
+    let mut prev = usize::MAX;
+    let mut rank = 0u32;
+    for c in corners {
+        let b = bucket(&c);
+        rank = if b == prev { rank + 1 } else { 0 };
+        prev = b;
+        ranked.push((rank, c.score, c));
+    }
+    ranked.sort_by(|a, b| {
+        a.0.cmp(&b.0)
+            .then(b.1.cmp(&a.1))
+            .then(a.2.y.cmp(&b.2.y))
+            .then(a.2.x.cmp(&b.2.x))
+    });
+    ranked.truncate(n);
+    ranked.into_iter().map(|r| r.2).collect()
+}
+
+/// Half-widths of the disc of radius `r` per row offset (symmetric in both axes).
+fn disc_bounds(r: i32) -> Vec<i32> {
+    (0..=r)
+        .map(|v| (((r * r - v * v) as f64).sqrt()).floor() as i32)
+        .collect()
+}
+
+/// The 256 BRIEF test pairs: i.i.d. isotropic Gaussian offsets with sigma `31/5` (Rublee et
+/// al.'s "G II" sampling), clipped to `[-13, 13]`, from a ChaCha8 generator with `seed`.
+pub fn brief_pattern(seed: u64) -> Vec<[i8; 4]> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let sigma = 31.0 / 5.0;
+    let mut gauss = || -> i8 {
+        // Box-Muller; one value per call (the generator is cheap).
+        let u1: f64 = rng.random::<f64>().max(1e-12);
+        let u2: f64 = rng.random::<f64>();
+        let g = (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos();
+        (g * sigma).round().clamp(-13.0, 13.0) as i8
+    };
+    let mut out = Vec::with_capacity(256);
+    while out.len() < 256 {
+        let p = [gauss(), gauss(), gauss(), gauss()];
+        if p[0] == p[2] && p[1] == p[3] {
+            continue; // a pixel compared with itself carries no information
+        }
+        out.push(p);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn arc_test_counts_contiguous_bits_circularly() {
+        assert!(has_arc9(0b1_1111_1111));
+        assert!(!has_arc9(0b1111_1111));
+        // Wrapping arc: bits 12..15 and 0..4 (9 bits).
+        assert!(has_arc9(0b1111_0000_0001_1111));
+        assert!(!has_arc9(0b1111_0000_0000_1111));
+        assert!(!has_arc9(0b0101_0101_0101_0101));
+    }
+
+    #[test]
+    fn features_per_level_sum_to_the_total() {
+        let s = OrbSettings::default();
+        let per = s.features_per_level();
+        assert_eq!(per.len(), 8);
+        assert_eq!(per.iter().sum::<usize>(), 3500);
+        for w in per.windows(2).take(6) {
+            let ratio = w[1] as f64 / w[0] as f64;
+            assert!((ratio - 1.0 / 1.2).abs() < 0.01, "{ratio}");
+        }
+    }
+
+    #[test]
+    fn pattern_is_fixed_and_inside_the_patch() {
+        let a = brief_pattern(PATTERN_SEED);
+        let b = brief_pattern(PATTERN_SEED);
+        assert_eq!(a, b);
+        assert_ne!(a, brief_pattern(PATTERN_SEED + 1));
+        assert_eq!(a.len(), 256);
+        assert!(a.iter().flatten().all(|&v| (-13..=13).contains(&v)));
+        // Roughly isotropic spread (std close to 31/5 before clipping).
+        let var: f64 = a.iter().flatten().map(|&v| (v as f64).powi(2)).sum::<f64>() / 1024.0;
+        assert!((4.5..7.5).contains(&var.sqrt()), "{}", var.sqrt());
+    }
+
+    #[test]
+    fn a_bright_square_corner_is_found_with_the_centroid_angle() {
+        // Black image with a white quadrant x >= 60, y >= 60: the corner at (60, 60); the
+        // intensity centroid of the disc points into the quadrant, angle pi/4.
+        let (w, h) = (120, 120);
+        let data: Vec<u8> = (0..w * h)
+            .map(|i| if i % w >= 60 && i / w >= 60 { 200 } else { 20 })
+            .collect();
+        let img = GrayImage::new(w, h, data).unwrap();
+        let ex = OrbExtractor::new(OrbSettings {
+            n_features: 10,
+            n_levels: 1,
+            ..OrbSettings::default()
+        })
+        .unwrap();
+        let f = ex.extract(&img).unwrap();
+        assert!(!f.is_empty());
+        let k = f
+            .keypoints
+            .iter()
+            .min_by(|a, b| {
+                let da = (a.x - 60.0).abs() + (a.y - 60.0).abs();
+                let db = (b.x - 60.0).abs() + (b.y - 60.0).abs();
+                da.total_cmp(&db)
+            })
+            .unwrap();
+        assert!(
+            (k.x - 60.0).abs() <= 1.5 && (k.y - 60.0).abs() <= 1.5,
+            "{k:?}"
+        );
+        assert!(
+            (k.angle - std::f32::consts::FRAC_PI_4).abs() < 0.1,
+            "{}",
+            k.angle
+        );
+    }
+
+    #[test]
+    fn too_small_images_and_bad_settings_are_typed_errors() {
+        let ex = OrbExtractor::new(OrbSettings::default()).unwrap();
+        let img = GrayImage::new(30, 30, vec![0; 900]).unwrap();
+        assert!(matches!(
+            ex.extract(&img),
+            Err(VoError::ImageTooSmall { .. })
+        ));
+        let bad = OrbSettings {
+            scale_factor: 1.0,
+            ..OrbSettings::default()
+        };
+        assert!(OrbExtractor::new(bad).is_err());
+        let bad = OrbSettings {
+            fast_min_threshold: 20,
+            ..OrbSettings::default()
+        };
+        assert!(OrbExtractor::new(bad).is_err());
+    }
+}
