@@ -119,41 +119,45 @@ impl GrayImage {
         }
     }
 
-    /// 7x7 Gaussian blur with `sigma = 2` (separable, fixed-point weights summing to 2^12,
-    /// borders replicated): the smoothing ORB applies before comparing BRIEF pairs.
+    /// 7x7 Gaussian blur with `sigma = 2` (separable, fixed-point weights summing to 2^8 per
+    /// pass, borders replicated): the smoothing ORB applies before comparing BRIEF pairs.
     pub fn gaussian_blur_7(&self) -> GrayImage {
-        // Weights exp(-k^2 / 8), k = -3..3, scaled so they sum to 4096.
-        const K: [u32; 7] = [287, 537, 781, 886, 781, 537, 287];
+        // Weights exp(-k^2 / 8), k = -3..3, scaled so they sum to 256.
+        const K: [u32; 7] = GAUSS7;
         let (w, h) = (self.width, self.height);
         let clamp = |i: isize, n: usize| i.clamp(0, n as isize - 1) as usize;
+        // Horizontal pass into u32 rows (<= 255 * 256).
         let mut tmp = vec![0u32; w * h];
         for y in 0..h {
             let src = &self.data[y * w..(y + 1) * w];
             let dst = &mut tmp[y * w..(y + 1) * w];
-            for (x, d) in dst.iter_mut().enumerate() {
-                let mut s = 0u32;
-                if x >= 3 && x + 3 < w {
-                    for (k, &kw) in K.iter().enumerate() {
-                        s += src[x + k - 3] as u32 * kw;
-                    }
-                } else {
-                    for (k, &kw) in K.iter().enumerate() {
-                        s += src[clamp(x as isize + k as isize - 3, w)] as u32 * kw;
+            if w > 6 {
+                // Tap by tap over slices (vectorises).
+                for (k, &kw) in K.iter().enumerate() {
+                    for (d, &v) in dst[3..w - 3].iter_mut().zip(&src[k..w - 6 + k]) {
+                        *d += v as u32 * kw;
                     }
                 }
-                *d = s;
+            }
+            for x in (0..w.min(3)).chain(w.saturating_sub(3).max(3.min(w))..w) {
+                dst[x] = (0..7)
+                    .map(|k| src[clamp(x as isize + k as isize - 3, w)] as u32 * K[k])
+                    .sum();
             }
         }
+        // Vertical pass, row by row (slices: the inner loop vectorises), <= 255 * 2^16.
         let mut out = vec![0u8; w * h];
+        let mut acc = vec![0u32; w];
         for y in 0..h {
-            let rows: [usize; 7] = std::array::from_fn(|k| clamp(y as isize + k as isize - 3, h));
-            let dst = &mut out[y * w..(y + 1) * w];
-            for (x, d) in dst.iter_mut().enumerate() {
-                let mut s = 0u64;
-                for (k, &kw) in K.iter().enumerate() {
-                    s += tmp[rows[k] * w + x] as u64 * kw as u64;
+            acc.iter_mut().for_each(|a| *a = 1 << 15);
+            for (k, &kw) in K.iter().enumerate() {
+                let r = clamp(y as isize + k as isize - 3, h);
+                for (a, &v) in acc.iter_mut().zip(&tmp[r * w..(r + 1) * w]) {
+                    *a += v * kw;
                 }
-                *d = ((s + (1 << 23)) >> 24) as u8;
+            }
+            for (d, &a) in out[y * w..(y + 1) * w].iter_mut().zip(&acc) {
+                *d = (a >> 16) as u8;
             }
         }
         GrayImage {
@@ -163,6 +167,9 @@ impl GrayImage {
         }
     }
 }
+
+/// The 7-tap Gaussian (sigma 2) in 1/256: `exp(-k^2 / 8)` normalised, rounded, summing to 256.
+const GAUSS7: [u32; 7] = [18, 33, 49, 56, 49, 33, 18];
 
 #[cfg(test)]
 mod tests {
@@ -184,10 +191,9 @@ mod tests {
             .map(|k: i32| (-(k * k) as f64 / 8.0).exp())
             .collect();
         let s: f64 = w.iter().sum();
-        let k = [287u32, 537, 781, 886, 781, 537, 287];
-        assert_eq!(k.iter().sum::<u32>(), 4096);
-        for (a, b) in w.iter().zip(k) {
-            assert!((a / s * 4096.0 - b as f64).abs() < 1.0);
+        assert_eq!(GAUSS7.iter().sum::<u32>(), 256);
+        for (a, b) in w.iter().zip(GAUSS7) {
+            assert!((a / s * 256.0 - b as f64).abs() < 1.0);
         }
     }
 

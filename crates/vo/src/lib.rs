@@ -11,6 +11,8 @@
 //! - [`descriptor`]: Hamming distance, two-nearest search (with `popcnt` when the CPU has it),
 //!   ratio-test matching.
 //! - [`pnp`]: P3P in a seeded RANSAC, Levenberg-Marquardt on the inliers' reprojection error.
+//! - [`database`]: the posed image database (features and 3D landmarks from depth), candidate
+//!   frames from a global descriptor of the query image, vocabulary-restricted matching, pose.
 //!
 //! Every failure is a typed [`VoError`] (too few matches, too few inliers, degenerate geometry,
 //! bad input); nothing panics on an image it cannot localise.
@@ -26,17 +28,20 @@
 //! `imageproc` 0.27 has FAST and an unsteered BRIEF but no pyramid, no steering and no
 //! distribution. ORB itself is a few hundred lines; written here (FAST row pass that the
 //! compiler vectorises, bisection score on candidates only, a fixed pattern), it takes about
-//! 10 ms for 3,500 features at 800 x 600 on one core (`sightline bench --vo`). The PnP solver
+//! 30 ms of CPU for 3,500 features at 800 x 600 on one core of the loaded machine (`sightline
+//! bench --vo` reports wall and CPU time). The PnP solver
 //! is written here too: the only maintained alternative is kornia's (f32, the same pin), and
 //! P3P + RANSAC + Levenberg-Marquardt is small and testable against closed-form poses.
 #![warn(missing_docs)]
 
+pub mod database;
 pub mod descriptor;
 pub mod error;
 pub mod image;
 pub mod orb;
 pub mod pnp;
 
+pub use database::{Database, DatabaseFrame, Localisation, PosedFrame, VoSettings};
 pub use descriptor::{match_brute_force, Descriptor, Match, MatchSettings};
 pub use error::VoError;
 pub use image::GrayImage;

@@ -24,7 +24,8 @@
 //!    pattern (drawn once from an isotropic Gaussian with sigma `31/5`, clipped to `[-13, 13]`,
 //!    by a ChaCha8 generator with seed [`PATTERN_SEED`]), rotated by the keypoint's angle.
 //!
-//! Keypoint coordinates are reported at level 0 (`x_0 = x_l s_l`, pixel centres at integers).
+//! Keypoint coordinates are reported at level 0 (`x_0 = (x_l + 0.5) W_0 / W_l - 0.5`, pixel
+//! centres at integers, as the resampling aligns them).
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -274,7 +275,6 @@ impl OrbExtractor {
         }
         let pyramid = self.pyramid(image);
         let per_level = self.settings.features_per_level();
-        let scales = self.settings.scales();
         let mut out = Features::default();
         for (level, img) in pyramid.iter().enumerate() {
             let corners = self.detect_level(img);
@@ -283,13 +283,16 @@ impl OrbExtractor {
                 continue;
             }
             let blurred = img.gaussian_blur_7();
-            let s = scales[level] as f32;
+            // Level pixel centre x_l sits at (x_l + 0.5) W_0 / W_l - 0.5 in level 0 (the
+            // resampling aligns pixel centres; sizes are rounded, so the actual ratio is used).
+            let sx = image.width() as f32 / img.width() as f32;
+            let sy = image.height() as f32 / img.height() as f32;
             for c in kept {
                 let angle = self.intensity_centroid_angle(img, c.x, c.y);
                 let d = self.describe(&blurred, c.x, c.y, angle);
                 out.keypoints.push(Keypoint {
-                    x: c.x as f32 * s,
-                    y: c.y as f32 * s,
+                    x: (c.x as f32 + 0.5) * sx - 0.5,
+                    y: (c.y as f32 + 0.5) * sy - 0.5,
                     angle,
                     response: c.score as f32,
                     octave: level as u8,
@@ -320,8 +323,7 @@ impl OrbExtractor {
         let mut row_cands = Vec::with_capacity(w);
         for y in y0..y1 {
             fast_row(data, w, y, x0, x1, t, &offsets, &mut row_cands);
-            for &x in &row_cands {
-                let s = fast_score(data, y * w + x, &offsets, t);
+            for &(x, s) in &row_cands {
                 score[y * w + x] = s;
                 cands.push((x, y));
                 cell_has[((y - y0) / cell) * ncx + (x - x0) / cell] = true;
@@ -338,8 +340,8 @@ impl OrbExtractor {
                     let (xa, xb) = (x0 + cx * cell, (x0 + (cx + 1) * cell).min(x1));
                     for y in ya..yb {
                         fast_row(data, w, y, xa, xb, tmin, &offsets, &mut row_cands);
-                        for &x in &row_cands {
-                            score[y * w + x] = fast_score(data, y * w + x, &offsets, tmin);
+                        for &(x, s) in &row_cands {
+                            score[y * w + x] = s;
                             cands.push((x, y));
                         }
                     }
@@ -405,17 +407,19 @@ impl OrbExtractor {
         let data = blurred.as_slice();
         let c = y as isize * w + x as isize;
         let (sn, cs) = angle.sin_cos();
-        let at = |px: i8, py: i8| -> u8 {
+        // Rounding by truncation of a shifted positive value (one instruction; `f32::round` is a
+        // library call on the baseline target). Offsets stay within +-19, so +64 keeps it positive.
+        let off = |px: i8, py: i8| -> isize {
             let (px, py) = (px as f32, py as f32);
-            let rx = (px * cs - py * sn).round() as isize;
-            let ry = (px * sn + py * cs).round() as isize;
-            data[(c + ry * w + rx) as usize]
+            let rx = (px * cs - py * sn + 64.5) as isize - 64;
+            let ry = (px * sn + py * cs + 64.5) as isize - 64;
+            c + ry * w + rx
         };
         let mut words = [0u64; 4];
         for (i, p) in self.pattern.iter().enumerate() {
-            if at(p[0], p[1]) < at(p[2], p[3]) {
-                words[i / 64] |= 1u64 << (i % 64);
-            }
+            let a = data[off(p[0], p[1]) as usize];
+            let b = data[off(p[2], p[3]) as usize];
+            words[i / 64] |= ((a < b) as u64) << (i % 64);
         }
         Descriptor(words)
     }
@@ -441,7 +445,7 @@ fn fast_row(
     xb: usize,
     t: u8,
     offsets: &[isize; 16],
-    out: &mut Vec<usize>,
+    out: &mut Vec<(usize, u8)>,
 ) {
     out.clear();
     let row = &data[y * w + xa..y * w + xb];
@@ -473,9 +477,8 @@ fn fast_row(
             if f != 0 {
                 let x = xa + start + k;
                 let p = y * w + x;
-                let (bm, dm) = arc_masks(data, p, offsets, t);
-                if has_arc9(bm) || has_arc9(dm) {
-                    out.push(x);
+                if let Some(score) = corner_score(data, p, offsets, t) {
+                    out.push((x, score));
                 }
             }
         }
@@ -483,35 +486,38 @@ fn fast_row(
     }
 }
 
-/// Brighter / darker masks of the circle around `data[p]` at threshold `t`.
+/// `Some(score)` if `data[p]` is a FAST-9 corner at threshold `t`. The score is Rosten and
+/// Drummond's `V`: the larger of the summed excesses `sum (v - c - t)` over the brighter circle
+/// pixels and `sum (c - v - t)` over the darker ones (one pass, no bisection), clamped to 255.
 #[inline]
-fn arc_masks(data: &[u8], p: usize, offsets: &[isize; 16], t: u8) -> (u32, u32) {
-    let c = data[p];
-    let hi = c.saturating_add(t);
-    let lo = c.saturating_sub(t);
+fn corner_score(data: &[u8], p: usize, offsets: &[isize; 16], t: u8) -> Option<u8> {
+    let c = data[p] as i32;
+    let t = t as i32;
     let (mut bm, mut dm) = (0u32, 0u32);
+    let (mut sb, mut sd) = (0i32, 0i32);
     for (i, &o) in offsets.iter().enumerate() {
-        let v = data[(p as isize + o) as usize];
-        bm |= ((v > hi) as u32) << i;
-        dm |= ((v < lo) as u32) << i;
-    }
-    (bm, dm)
-}
-
-/// FAST score: the largest threshold at which the pixel is still a corner (>= `t`), by
-/// bisection on the arc test.
-fn fast_score(data: &[u8], p: usize, offsets: &[isize; 16], t: u8) -> u8 {
-    let (mut lo, mut hi) = (t as u16, 255u16); // corner at lo; find the largest
-    while lo < hi {
-        let mid = (lo + hi).div_ceil(2);
-        let (bm, dm) = arc_masks(data, p, offsets, mid as u8);
-        if has_arc9(bm) || has_arc9(dm) {
-            lo = mid;
-        } else {
-            hi = mid - 1;
+        let v = data[(p as isize + o) as usize] as i32;
+        let b = v - c - t;
+        let d = c - v - t;
+        if b > 0 {
+            bm |= 1 << i;
+            sb += b;
+        }
+        if d > 0 {
+            dm |= 1 << i;
+            sd += d;
         }
     }
-    lo as u8
+    let (cb, cd) = (has_arc9(bm), has_arc9(dm));
+    if !(cb || cd) {
+        return None;
+    }
+    let v = match (cb, cd) {
+        (true, false) => sb,
+        (false, true) => sd,
+        _ => sb.max(sd),
+    };
+    Some(v.clamp(1, 255) as u8)
 }
 
 /// Keeps `n` corners spread over a `w x h` level: about `n` square buckets, the strongest of
