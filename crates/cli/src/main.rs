@@ -123,6 +123,13 @@ enum Command {
         /// instead of the syntheses.
         #[arg(long)]
         closed_loop: bool,
+        /// Time visual odometry instead: the database build (200 rendered frames) and one
+        /// localisation on one thread, at 800 x 600 and at the experiment's resolution.
+        #[arg(long, conflicts_with = "closed_loop")]
+        vo: bool,
+        /// Query frames per resolution of `--vo`.
+        #[arg(long, default_value_t = 40, requires = "vo")]
+        vo_queries: usize,
     },
     /// List the built-in configs, or print one.
     Presets {
@@ -374,9 +381,14 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             quick,
             json,
             closed_loop,
+            vo,
+            vo_queries,
         } => {
             if runs == 0 {
                 return Err(CliError::Usage("--runs must be at least 1".into()));
+            }
+            if vo {
+                return bench::run_vo(vo_queries, json);
             }
             if closed_loop {
                 let mut results = Vec::with_capacity(runs);

@@ -64,6 +64,10 @@ pub enum SimError {
     /// An error writing the report (including refusal to overwrite results without `force`).
     #[error(transparent)]
     Report(#[from] ReportError),
+    /// An error of the visual-odometry layer (bad input to it; localisation failures are
+    /// perception failures, not errors).
+    #[error(transparent)]
+    Vo(#[from] sightline_vo::VoError),
     /// JSON serialisation of a result failed.
     #[error("JSON serialisation of {what} failed: {source}")]
     Json {

@@ -32,6 +32,7 @@ mod progress;
 pub mod report;
 pub mod rollout;
 pub mod summary;
+pub mod vo;
 
 use std::path::Path;
 use std::time::{Instant, SystemTime};

@@ -234,3 +234,51 @@ pub fn markdown(rows: &[BenchRow]) -> String {
     }
     s
 }
+
+/// The resolution of the visual-odometry rollouts of `reproduce dashboard --map vo` (the
+/// authors' follow-up used 400 x 300; the paper's camera is 800 x 600).
+pub const VO_EXPERIMENT_RESOLUTION: (u32, u32) = (400, 300);
+
+/// `sightline bench --vo`: database build and one-thread localisation timings.
+pub fn run_vo(queries: usize, json: bool) -> Result<i32, CliError> {
+    if queries == 0 {
+        return Err(CliError::Usage("--vo-queries must be at least 1".into()));
+    }
+    let settings = sightline_sim::vo::VoBenchSettings {
+        queries,
+        ..Default::default()
+    };
+    let r = sightline_sim::vo::bench_vo(&settings, VO_EXPERIMENT_RESOLUTION)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&r).expect("json"));
+        return Ok(crate::exit::OK);
+    }
+    println!("| resolution | query ms (wall / CPU) | ORB ms (wall / CPU) | database render s | database build s | threads | failures | median error m |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for row in &r.rows {
+        println!(
+            "| {} x {} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} | {:.1} | {} | {} of {} | {} |",
+            row.width,
+            row.height,
+            row.query_ms_median,
+            row.query_cpu_ms_median,
+            row.features_ms_median,
+            row.features_cpu_ms_median,
+            row.database_render_s,
+            row.database_build_s,
+            row.database_threads,
+            row.failures,
+            row.queries,
+            row.median_error_m.map_or("-".into(), |e| format!("{e:.4}"))
+        );
+    }
+    println!(
+        "\nexperiment resolution {} x {}: query_ms_median {:.1}, features_ms_median {:.1}; load average {}",
+        r.experiment_resolution.0,
+        r.experiment_resolution.1,
+        r.query_ms_median,
+        r.features_ms_median,
+        r.loadavg.as_deref().unwrap_or("unknown")
+    );
+    Ok(crate::exit::OK)
+}
