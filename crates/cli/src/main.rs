@@ -221,6 +221,13 @@ enum Command {
         /// L1 controller instead of the syntheses.
         #[arg(long, conflicts_with = "closed_loop")]
         audit: bool,
+        /// Time visual odometry instead: the database build (200 rendered frames) and one
+        /// localisation on one thread, at 800 x 600 and at the experiment's resolution.
+        #[arg(long, conflicts_with = "closed_loop")]
+        vo: bool,
+        /// Query frames per resolution of `--vo`.
+        #[arg(long, default_value_t = 40, requires = "vo")]
+        vo_queries: usize,
     },
     /// List the built-in configs, or print one.
     Presets {
@@ -508,12 +515,17 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             json,
             closed_loop,
             audit: audit_bench,
+            vo,
+            vo_queries,
         } => {
             if runs == 0 {
                 return Err(CliError::Usage("--runs must be at least 1".into()));
             }
             if audit_bench {
                 return bench_audit(runs, json);
+            }
+            if vo {
+                return bench::run_vo(vo_queries, json);
             }
             if closed_loop {
                 let mut results = Vec::with_capacity(runs);
