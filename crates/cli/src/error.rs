@@ -50,6 +50,12 @@ pub enum CliError {
     /// The synthetic experiment failed (bad config, existing results, I/O).
     #[error(transparent)]
     Sim(#[from] sightline_sim::SimError),
+    /// Serving a controller failed (address, socket).
+    #[error(transparent)]
+    Serve(#[from] sightline_serve::ServeError),
+    /// Exporting, designing or reducing a controller failed.
+    #[error(transparent)]
+    Deploy(#[from] sightline_deploy::DeployError),
     /// Command-line usage.
     #[error("{0}")]
     Usage(String),
@@ -60,6 +66,9 @@ impl CliError {
     pub fn exit_code(&self) -> i32 {
         match self {
             CliError::Write { .. } => exit::FAILURE,
+            CliError::Serve(sightline_serve::ServeError::Io { .. })
+            | CliError::Serve(sightline_serve::ServeError::Mismatch { .. }) => exit::FAILURE,
+            CliError::Deploy(e) if !e.is_bad_input() => exit::FAILURE,
             _ => exit::BAD_INPUT,
         }
     }

@@ -1,7 +1,7 @@
 //! `sightline`: perception-based control with guarantees.
 
 use clap::{Parser, Subcommand};
-use sightline::commands::{bench, certify, necessity, robust, synth};
+use sightline::commands::{bench, certify, export, necessity, robust, serve, synth};
 use sightline::config::Config;
 use sightline::{exit, presets, CliError};
 use std::path::PathBuf;
@@ -55,7 +55,8 @@ enum Command {
         /// Print one JSON object instead of the summary.
         #[arg(long)]
         json: bool,
-        /// Write the system response and state-space controller to this JSON file (atomically).
+        /// Write the controller to this JSON file and, beside it, the same name with `.npz`
+        /// (dense A, B, C, D, dt and the FIR taps for numpy / python-control); both atomically.
         #[arg(long)]
         save: Option<PathBuf>,
     },
@@ -123,6 +124,30 @@ enum Command {
         /// instead of the syntheses.
         #[arg(long)]
         closed_loop: bool,
+        /// Benchmark `sightline serve` over loopback instead: one lock-step client, then
+        /// --clients concurrent clients for --seconds, every reply checked against a local run.
+        #[arg(long, value_name = "CONTROLLER.json", conflicts_with = "closed_loop")]
+        serve: Option<PathBuf>,
+        /// --serve: steps of the single-client phase.
+        #[arg(long, default_value_t = 100_000, requires = "serve")]
+        steps: u64,
+        /// --serve: concurrent clients of the second phase.
+        #[arg(long, default_value_t = 8, requires = "serve")]
+        clients: usize,
+        /// --serve: duration of the concurrent phase in seconds.
+        #[arg(long, default_value_t = 60.0, requires = "serve")]
+        seconds: f64,
+    },
+    /// Serve a saved controller to another program's loop over line-delimited JSON.
+    Serve {
+        /// A controller file (`synth --save`, `design`, `reduce`).
+        controller: PathBuf,
+        /// Listen on this loopback address (port 0: any free port, printed on stderr).
+        #[arg(long, value_name = "127.0.0.1:PORT", conflicts_with = "stdio")]
+        listen: Option<String>,
+        /// Serve one session on stdin/stdout instead.
+        #[arg(long)]
+        stdio: bool,
     },
     /// List the built-in configs, or print one.
     Presets {
@@ -155,9 +180,15 @@ fn save_if_ok(
     let Some(path) = save else { return Ok(()) };
     match resp {
         Some(resp) if code == exit::OK => {
-            synth::save_controller(&path, &cfg.system, resp, summary)?;
+            let (json, npz) = export::save_paths(&path);
+            synth::save_controller(&json, &cfg.system, resp, summary)?;
+            export::save_npz_beside(&json, &npz)?;
             if !quiet {
-                println!("saved controller to {}", path.display());
+                println!(
+                    "saved controller to {} (and {} for numpy / python-control)",
+                    json.display(),
+                    npz.display()
+                );
             }
         }
         _ => eprintln!(
@@ -369,14 +400,46 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                 })
             }
         },
+        Command::Serve {
+            controller,
+            listen,
+            stdio,
+        } => {
+            serve::run(&controller, listen.as_deref(), stdio)?;
+            Ok(exit::OK)
+        }
         Command::Bench {
             runs,
             quick,
             json,
             closed_loop,
+            serve: serve_file,
+            steps,
+            clients,
+            seconds,
         } => {
             if runs == 0 {
                 return Err(CliError::Usage("--runs must be at least 1".into()));
+            }
+            if let Some(file) = serve_file {
+                if !(seconds.is_finite() && seconds >= 0.0) {
+                    return Err(CliError::Usage(format!(
+                        "--seconds {seconds}: give a duration >= 0"
+                    )));
+                }
+                let settings = sightline_serve::bench::ServeBenchSettings {
+                    single_steps: steps,
+                    clients,
+                    seconds,
+                    ..Default::default()
+                };
+                let rep = serve::bench(&file, &settings)?;
+                if json {
+                    println!("{}", serde_json::to_string_pretty(&rep).expect("json"));
+                } else {
+                    print!("{}", serve::markdown(&rep));
+                }
+                return Ok(exit::OK);
             }
             if closed_loop {
                 let mut results = Vec::with_capacity(runs);

@@ -5,3 +5,5 @@ pub mod certify;
 pub mod necessity;
 pub mod robust;
 pub mod synth;
+pub mod export;
+pub mod serve;

@@ -1,0 +1,97 @@
+//! `sightline serve`: a saved controller over line-delimited JSON (see `sightline_serve`), and
+//! `sightline bench --serve`.
+
+use crate::commands::synth::load_controller;
+use crate::CliError;
+use sightline_lti::StateSpace;
+use sightline_serve::bench::{bench_serve, ServeBenchReport, ServeBenchSettings};
+use sightline_serve::{serve_stdio, ServedController, Server};
+use std::path::Path;
+
+/// The served controller and its plant, from a controller file.
+pub fn load_served(path: &Path) -> Result<(ServedController, StateSpace), CliError> {
+    let file = load_controller(path)?;
+    let ctrl = ServedController::from_sparse(&file.state_space).map_err(|e| {
+        CliError::invalid(
+            "state_space",
+            format!("{}: {e}", path.display()),
+        )
+    })?;
+    if ctrl.p() != file.system.p() || ctrl.m() != file.system.m() {
+        return Err(CliError::invalid(
+            "state_space.dk",
+            format!(
+                "{}: the controller maps p = {} measurements to m = {} inputs, the stored plant has p = {}, m = {}",
+                path.display(),
+                ctrl.p(),
+                ctrl.m(),
+                file.system.p(),
+                file.system.m()
+            ),
+        ));
+    }
+    Ok((ctrl, file.system))
+}
+
+/// Serve until the listener fails (TCP) or stdin closes (`--stdio`).
+pub fn run(path: &Path, listen: Option<&str>, stdio: bool) -> Result<(), CliError> {
+    let (ctrl, _) = load_served(path)?;
+    let what = format!(
+        "{} (order {}, y of length {}, u of length {})",
+        path.display(),
+        ctrl.order(),
+        ctrl.p(),
+        ctrl.m()
+    );
+    match (listen, stdio) {
+        (Some(addr), false) => {
+            let server = Server::bind(addr, ctrl)?;
+            // stderr: stdout stays free for whoever wraps the server.
+            eprintln!(
+                "serving {what} on {} (one JSON object per line; Ctrl-C stops)",
+                server.local_addr()
+            );
+            server.run();
+            Ok(())
+        }
+        (None, true) => {
+            eprintln!("serving {what} on stdin/stdout");
+            serve_stdio(&ctrl)?;
+            Ok(())
+        }
+        _ => Err(CliError::Usage(
+            "give exactly one of --listen 127.0.0.1:PORT and --stdio".into(),
+        )),
+    }
+}
+
+/// `sightline bench --serve`.
+pub fn bench(path: &Path, settings: &ServeBenchSettings) -> Result<ServeBenchReport, CliError> {
+    let (ctrl, plant) = load_served(path)?;
+    Ok(bench_serve(&ctrl, &plant, settings)?)
+}
+
+/// Markdown lines of a serve benchmark.
+pub fn markdown(r: &ServeBenchReport) -> String {
+    let mut s = format!(
+        "controller order {}: one lock-step client {:.0} round-trip steps/s ({} steps, {} state checkpoints compared)\n",
+        r.order, r.single.steps_per_second, r.single.steps, r.single.checkpoints
+    );
+    if !r.concurrent.is_empty() {
+        let min = r
+            .concurrent
+            .iter()
+            .map(|c| c.steps)
+            .min()
+            .unwrap_or(0);
+        s.push_str(&format!(
+            "{} concurrent clients for {:.0} s: {} steps in total ({:.0} steps/s; fewest per client {}), every reply equal to the local run bit for bit: 0 lost, duplicated or reordered\n",
+            r.concurrent.len(),
+            r.settings.seconds,
+            r.concurrent_steps,
+            r.concurrent_steps_per_second,
+            min
+        ));
+    }
+    s
+}
