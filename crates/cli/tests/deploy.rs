@@ -43,7 +43,10 @@ fn mat_vec(a: &Array2<f64>, x: &[f64]) -> Vec<f64> {
 fn npz_export_closes_the_loop_to_the_stored_response() {
     let dir = tempdir();
     save(dir.path(), "ctl.npz");
-    assert!(dir.path().join("ctl.json").exists(), "the JSON file goes next to the npz");
+    assert!(
+        dir.path().join("ctl.json").exists(),
+        "the JSON file goes next to the npz"
+    );
     let mut npz = NpzReader::new(std::fs::File::open(dir.path().join("ctl.npz")).unwrap()).unwrap();
     let get2 = |npz: &mut NpzReader<_>, k: &str| -> Array2<f64> { npz.by_name(k).unwrap() };
     let (a, b, c, d) = (
@@ -71,29 +74,53 @@ fn npz_export_closes_the_loop_to_the_stored_response() {
         // Impulse e_0 = unit vector j.
         let (mut x, mut xi) = (vec![0.0; 2], vec![0.0; a.nrows()]);
         for t in 0..horizon + 10 {
-            let e: Vec<f64> = (0..2).map(|i| if t == 0 && i == j { 1.0 } else { 0.0 }).collect();
-            let y: Vec<f64> = mat_vec(&pc, &x).iter().zip(&e).map(|(a, b)| a + b).collect();
-            let u: Vec<f64> = mat_vec(&c, &xi).iter().zip(mat_vec(&d, &y)).map(|(a, b)| a + b).collect();
+            let e: Vec<f64> = (0..2)
+                .map(|i| if t == 0 && i == j { 1.0 } else { 0.0 })
+                .collect();
+            let y: Vec<f64> = mat_vec(&pc, &x)
+                .iter()
+                .zip(&e)
+                .map(|(a, b)| a + b)
+                .collect();
+            let u: Vec<f64> = mat_vec(&c, &xi)
+                .iter()
+                .zip(mat_vec(&d, &y))
+                .map(|(a, b)| a + b)
+                .collect();
             for i in 0..2 {
                 let want_x = if t <= horizon { phi_xe[(t, i, j)] } else { 0.0 };
                 worst = worst.max((x[i] - want_x).abs());
             }
             let want_u = if t <= horizon { phi_ue[(t, 0, j)] } else { 0.0 };
             worst = worst.max((u[0] - want_u).abs());
-            let xn: Vec<f64> = mat_vec(&pa, &x).iter().zip(mat_vec(&pb, &u)).map(|(a, b)| a + b).collect();
-            let xin: Vec<f64> = mat_vec(&a, &xi).iter().zip(mat_vec(&b, &y)).map(|(a, b)| a + b).collect();
+            let xn: Vec<f64> = mat_vec(&pa, &x)
+                .iter()
+                .zip(mat_vec(&pb, &u))
+                .map(|(a, b)| a + b)
+                .collect();
+            let xin: Vec<f64> = mat_vec(&a, &xi)
+                .iter()
+                .zip(mat_vec(&b, &y))
+                .map(|(a, b)| a + b)
+                .collect();
             x = xn;
             xi = xin;
         }
     }
-    assert!(worst < 1e-8, "closed-loop impulse response differs from the taps by {worst:e}");
+    assert!(
+        worst < 1e-8,
+        "closed-loop impulse response differs from the taps by {worst:e}"
+    );
 }
 
 #[test]
 fn serve_stdio_answers_line_by_line() {
     let dir = tempdir();
     save(dir.path(), "ctl.json");
-    assert!(dir.path().join("ctl.npz").exists(), "the npz goes next to the JSON file");
+    assert!(
+        dir.path().join("ctl.npz").exists(),
+        "the npz goes next to the JSON file"
+    );
     let mut child = Command::new(env!("CARGO_BIN_EXE_sightline"))
         .args(["serve", "ctl.json", "--stdio"])
         .current_dir(dir.path())
@@ -118,7 +145,11 @@ fn serve_stdio_answers_line_by_line() {
     assert_eq!(replies.len(), 4);
     assert_eq!(replies[0]["k"], 0);
     // With feedthrough, u_0 = D y_0 != 0.
-    assert!(replies[0]["u"][0].as_f64().unwrap().abs() > 0.0, "{}", replies[0]);
+    assert!(
+        replies[0]["u"][0].as_f64().unwrap().abs() > 0.0,
+        "{}",
+        replies[0]
+    );
     assert_eq!(replies[1]["line"], 2);
     assert_eq!(replies[2]["k"], 1);
     assert_eq!(replies[3]["state"]["k"], 2);
@@ -183,7 +214,18 @@ fn bench_serve_short_run_checks_every_reply() {
     save(dir.path(), "ctl.json");
     let run = sightline(
         dir.path(),
-        &["bench", "--serve", "ctl.json", "--steps", "2000", "--clients", "3", "--seconds", "0.5", "--json"],
+        &[
+            "bench",
+            "--serve",
+            "ctl.json",
+            "--steps",
+            "2000",
+            "--clients",
+            "3",
+            "--seconds",
+            "0.5",
+            "--json",
+        ],
     );
     assert_eq!(run.code, Some(0), "{}", run.describe());
     let v: serde_json::Value = serde_json::from_str(&run.stdout).unwrap();

@@ -160,7 +160,10 @@ pub fn run_client(
         let reply: StepReply = serde_json::from_str(&line)
             .map_err(|e| mismatch(steps, format!("reply {line:?} is not a step reply: {e}")))?;
         if reply.u.len() != m {
-            return Err(mismatch(steps, format!("u has length {}, expected {m}", reply.u.len())));
+            return Err(mismatch(
+                steps,
+                format!("u has length {}, expected {m}", reply.u.len()),
+            ));
         }
         sent.extend_from_slice(&y);
         got.extend_from_slice(&reply.u);
@@ -193,19 +196,35 @@ pub fn run_client(
         let k = local.k();
         local.advance(&sent[i * p..(i + 1) * p], &mut u);
         if got_k[i] != k {
-            return Err(mismatch(step, format!("reply has k = {}, expected {k}", got_k[i])));
+            return Err(mismatch(
+                step,
+                format!("reply has k = {}, expected {k}", got_k[i]),
+            ));
         }
         let theirs = &got[i * m..(i + 1) * m];
-        if theirs.iter().zip(&u).any(|(a, b)| a.to_bits() != b.to_bits()) {
-            return Err(mismatch(step, format!("u = {theirs:?}, the local run gives {u:?}")));
+        if theirs
+            .iter()
+            .zip(&u)
+            .any(|(a, b)| a.to_bits() != b.to_bits())
+        {
+            return Err(mismatch(
+                step,
+                format!("u = {theirs:?}, the local run gives {u:?}"),
+            ));
         }
         if let Some((_, s)) = next_state.next_if(|(at, _)| *at == step + 1) {
             let mine = local.state();
             if s.k != mine.k
                 || s.xi.len() != mine.xi.len()
-                || s.xi.iter().zip(&mine.xi).any(|(a, b)| a.to_bits() != b.to_bits())
+                || s.xi
+                    .iter()
+                    .zip(&mine.xi)
+                    .any(|(a, b)| a.to_bits() != b.to_bits())
             {
-                return Err(mismatch(step + 1, "checkpointed state differs from the local run".into()));
+                return Err(mismatch(
+                    step + 1,
+                    "checkpointed state differs from the local run".into(),
+                ));
             }
         }
     }
@@ -246,7 +265,6 @@ pub fn bench_serve(
         settings.checkpoint_every,
     )?;
     let deadline = Instant::now() + Duration::from_secs_f64(settings.seconds.max(0.0));
-    let start = Instant::now();
     let results: Vec<Result<ClientRun, ServeError>> = std::thread::scope(|s| {
         let handles: Vec<_> = (0..settings.clients)
             .map(|i| {
@@ -269,8 +287,9 @@ pub fn bench_serve(
             .map(|h| h.join().expect("bench client thread panicked"))
             .collect()
     });
-    let wall = start.elapsed().as_secs_f64();
     let concurrent = results.into_iter().collect::<Result<Vec<_>, _>>()?;
+    // The clients' timed loops (the checks run after them, see the module docs).
+    let wall = concurrent.iter().map(|c| c.seconds).fold(0.0, f64::max);
     server.shutdown();
     let concurrent_steps = concurrent.iter().map(|c| c.steps).sum();
     Ok(ServeBenchReport {

@@ -46,7 +46,10 @@ fn sparse_step_equals_the_dense_state_space_controller() {
         let y = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
         dense.step(&y, &mut u1);
         sparse.step(&y, &mut u2);
-        assert!((u1[0] - u2[0]).abs() <= 1e-12 * (1.0 + u1[0].abs()), "{u1:?} vs {u2:?}");
+        assert!(
+            (u1[0] - u2[0]).abs() <= 1e-12 * (1.0 + u1[0].abs()),
+            "{u1:?} vs {u2:?}"
+        );
     }
     assert_eq!(sparse.k(), 200);
 }
@@ -60,7 +63,14 @@ fn bad_shapes_and_non_finite_matrices_are_refused() {
     bad[(1, 2)] = f64::NAN;
     let e = ServedController::from_dense(&bad, &b, &c, &d).unwrap_err();
     assert!(
-        matches!(e, ServeError::NonFinite { matrix: "A_K", row: 1, col: 2 }),
+        matches!(
+            e,
+            ServeError::NonFinite {
+                matrix: "A_K",
+                row: 1,
+                col: 2
+            }
+        ),
         "{e}"
     );
 }
@@ -75,24 +85,30 @@ fn ask(r: &mut BufReader<TcpStream>, w: &mut TcpStream, line: &str) -> serde_jso
     w.write_all(line.as_bytes()).unwrap();
     w.write_all(b"\n").unwrap();
     let mut reply = String::new();
-    assert!(r.read_line(&mut reply).unwrap() > 0, "server closed on {line:?}");
+    assert!(
+        r.read_line(&mut reply).unwrap() > 0,
+        "server closed on {line:?}"
+    );
     serde_json::from_str(&reply).unwrap_or_else(|e| panic!("reply {reply:?} is not JSON: {e}"))
 }
 
 #[test]
 fn bad_lines_get_an_error_and_change_nothing() {
     let template = served(5, 2);
-    let server = Server::bind("127.0.0.1:0", template.clone()).unwrap().spawn();
+    let server = Server::bind("127.0.0.1:0", template.clone())
+        .unwrap()
+        .spawn();
     let (mut r, mut w) = connect(server.addr());
     let mut local = template.clone();
     let mut u = [0.0];
-    let step = |r: &mut _, w: &mut _, local: &mut ServedController, u: &mut [f64; 1], y: [f64; 2]| {
-        let k = local.k();
-        local.advance(&y, u);
-        let v = ask(r, w, &format!("{{\"y\": [{}, {}]}}", y[0], y[1]));
-        assert_eq!(v["k"].as_u64(), Some(k), "{v}");
-        assert_eq!(v["u"][0].as_f64(), Some(u[0]), "{v}");
-    };
+    let step =
+        |r: &mut _, w: &mut _, local: &mut ServedController, u: &mut [f64; 1], y: [f64; 2]| {
+            let k = local.k();
+            local.advance(&y, u);
+            let v = ask(r, w, &format!("{{\"y\": [{}, {}]}}", y[0], y[1]));
+            assert_eq!(v["k"].as_u64(), Some(k), "{v}");
+            assert_eq!(v["u"][0].as_f64(), Some(u[0]), "{v}");
+        };
     step(&mut r, &mut w, &mut local, &mut u, [0.5, -0.25]);
     let bad = [
         ("not json", "not a request"),
@@ -110,7 +126,9 @@ fn bad_lines_get_an_error_and_change_nothing() {
     ];
     for (i, (line, needle)) in bad.iter().enumerate() {
         let v = ask(&mut r, &mut w, line);
-        let msg = v["error"].as_str().unwrap_or_else(|| panic!("no error for {line:?}: {v}"));
+        let msg = v["error"]
+            .as_str()
+            .unwrap_or_else(|| panic!("no error for {line:?}: {v}"));
         assert!(msg.contains(needle), "{line:?}: {msg}");
         assert_eq!(v["line"].as_u64(), Some(i as u64 + 2), "{v}");
     }
@@ -131,7 +149,13 @@ fn state_and_restore_replay_exactly() {
     let server = Server::bind("127.0.0.1:0", template).unwrap().spawn();
     let (mut r, mut w) = connect(server.addr());
     let ys: Vec<String> = (0..10)
-        .map(|i| format!("{{\"y\": [{}, {}]}}", (i as f64 * 0.37).sin(), (i as f64 * 0.11).cos()))
+        .map(|i| {
+            format!(
+                "{{\"y\": [{}, {}]}}",
+                (i as f64 * 0.37).sin(),
+                (i as f64 * 0.11).cos()
+            )
+        })
         .collect();
     for y in &ys[..4] {
         ask(&mut r, &mut w, y);
@@ -158,7 +182,9 @@ fn state_and_restore_replay_exactly() {
 fn concurrent_clients_are_independent_and_a_disconnect_harms_no_one() {
     let template = served(8, 5);
     let plant = plant();
-    let server = Server::bind("127.0.0.1:0", template.clone()).unwrap().spawn();
+    let server = Server::bind("127.0.0.1:0", template.clone())
+        .unwrap()
+        .spawn();
     let addr = server.addr();
     std::thread::scope(|s| {
         let clients: Vec<_> = (0..4)
@@ -206,7 +232,10 @@ fn the_stream_transport_answers_every_line_in_order() {
     let mut input = Vec::new();
     input.extend_from_slice(b"{\"y\": [1.0, 2.0]}\r\n\n   \n{\"state\": true}\n{\"y\": [1.0]}\n");
     // An over-long line is answered with an error and skipped.
-    input.extend(std::iter::repeat_n(b' ', sightline_serve::server::MAX_LINE + 10));
+    input.extend(std::iter::repeat_n(
+        b' ',
+        sightline_serve::server::MAX_LINE + 10,
+    ));
     input.extend_from_slice(b"\n{\"y\": [0.5, 0.5]}");
     let mut out = Vec::new();
     let lines = serve_stream(&template, &input[..], &mut out).unwrap();
@@ -220,7 +249,10 @@ fn the_stream_transport_answers_every_line_in_order() {
     assert_eq!(replies[0]["k"].as_u64(), Some(0));
     assert_eq!(replies[1]["state"]["k"].as_u64(), Some(1));
     assert_eq!(replies[2]["line"].as_u64(), Some(3));
-    assert!(replies[3]["error"].as_str().unwrap().contains("longer than"));
+    assert!(replies[3]["error"]
+        .as_str()
+        .unwrap()
+        .contains("longer than"));
     assert_eq!(replies[4]["k"].as_u64(), Some(1));
     let mut local = template.clone();
     let mut u = [0.0];

@@ -10,7 +10,10 @@ use std::path::{Path, PathBuf};
 /// Where `--save PATH` puts the JSON file and the npz file: `PATH` itself for the kind its
 /// extension names, the other one beside it with the other extension (`ctl.json` and `ctl.npz`).
 pub fn save_paths(path: &Path) -> (PathBuf, PathBuf) {
-    if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("npz")) {
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("npz"))
+    {
         (path.with_extension("json"), path.to_path_buf())
     } else {
         (path.to_path_buf(), path.with_extension("npz"))

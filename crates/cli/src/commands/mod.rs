@@ -2,8 +2,8 @@
 
 pub mod bench;
 pub mod certify;
+pub mod export;
 pub mod necessity;
 pub mod robust;
-pub mod synth;
-pub mod export;
 pub mod serve;
+pub mod synth;

@@ -11,12 +11,8 @@ use std::path::Path;
 /// The served controller and its plant, from a controller file.
 pub fn load_served(path: &Path) -> Result<(ServedController, StateSpace), CliError> {
     let file = load_controller(path)?;
-    let ctrl = ServedController::from_sparse(&file.state_space).map_err(|e| {
-        CliError::invalid(
-            "state_space",
-            format!("{}: {e}", path.display()),
-        )
-    })?;
+    let ctrl = ServedController::from_sparse(&file.state_space)
+        .map_err(|e| CliError::invalid("state_space", format!("{}: {e}", path.display())))?;
     if ctrl.p() != file.system.p() || ctrl.m() != file.system.m() {
         return Err(CliError::invalid(
             "state_space.dk",
@@ -78,12 +74,7 @@ pub fn markdown(r: &ServeBenchReport) -> String {
         r.order, r.single.steps_per_second, r.single.steps, r.single.checkpoints
     );
     if !r.concurrent.is_empty() {
-        let min = r
-            .concurrent
-            .iter()
-            .map(|c| c.steps)
-            .min()
-            .unwrap_or(0);
+        let min = r.concurrent.iter().map(|c| c.steps).min().unwrap_or(0);
         s.push_str(&format!(
             "{} concurrent clients for {:.0} s: {} steps in total ({:.0} steps/s; fewest per client {}), every reply equal to the local run bit for bit: 0 lost, duplicated or reordered\n",
             r.concurrent.len(),
