@@ -44,7 +44,7 @@
 
 pub use crate::certificate::RobustNorms;
 use crate::certificate::{
-    certify_response, tracked_norms, tracking_selection, Certificate, CertificateSpec,
+    certify_norms, certify_response, tracked_norms, tracking_selection, Certificate, CertificateSpec,
     ClosenessSpec,
 };
 use crate::error::RobustError;
@@ -957,17 +957,15 @@ pub fn nominal_lqg(problem: &RobustProblem, eps_e: f64) -> Result<NominalDesign,
                 let (infinite_norms, certificate, diagnosis) =
                     match sightline_lti::closed_loop_norms(sys, &ctrl, &settings) {
                         Ok(nrm) => {
-                            let cert = certify(&CertificateInputs {
-                                slope: problem.model.slope,
-                                r0: problem.model.r0,
-                                radius: problem.model.radius,
-                                phi_xe_l1: nrm.phi_xe_tracked.upper,
-                                closeness: NominalCloseness::Tracking {
-                                    delta_ref: problem.task.delta_ref,
-                                    r_ref: problem.task.r_ref,
+                            // The one certificate function, with the infinite-horizon upper
+                            // bounds in place of the FIR norms.
+                            let cert = certify_norms(
+                                &problem.certificate_spec(),
+                                &RobustNorms {
+                                    phi_xe_l1: nrm.phi_xe_tracked.upper,
                                     phi_xw_h_tracking_l1: nrm.phi_xw_h_tracked.upper,
                                 },
-                            })?;
+                            )?;
                             (Some(nrm), Some(cert), None)
                         }
                         Err(e) => (
