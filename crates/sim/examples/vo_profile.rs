@@ -86,7 +86,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     println!("| distance to nearest database pose (m) | queries | failures | median error (m) | max error (m) |");
     println!("|---|---|---|---|---|");
-    for (lo, hi) in [(0.0, 0.5), (0.5, 1.0), (1.0, 1.5), (1.5, 2.0), (2.0, 2.5), (2.5, 3.0), (3.0, 4.0)] {
+    for (lo, hi) in [
+        (0.0, 0.5),
+        (0.5, 1.0),
+        (1.0, 1.5),
+        (1.5, 2.0),
+        (2.0, 2.5),
+        (2.5, 3.0),
+        (3.0, 4.0),
+    ] {
         let sel: Vec<_> = rows.iter().filter(|r| r.0 >= lo && r.0 < hi).collect();
         let mut e: Vec<f64> = sel.iter().filter_map(|r| r.1).collect();
         e.sort_by(f64::total_cmp);
