@@ -104,17 +104,35 @@ struct StateReply {
     state: crate::ControllerState,
 }
 
+/// What one benchmark client does.
+#[derive(Debug, Clone, Copy)]
+pub struct ClientPlan {
+    /// Client index (in error messages).
+    pub client: usize,
+    /// Seed of its disturbances.
+    pub seed: u64,
+    /// Stop after this many steps...
+    pub max_steps: u64,
+    /// ... or at this instant.
+    pub deadline: Option<Instant>,
+    /// Compare the whole state every this many steps (0: never).
+    pub checkpoint_every: u64,
+}
+
 /// Run one checked lock-step client: `max_steps` steps or until `deadline`.
 pub fn run_client(
     addr: SocketAddr,
     template: &ServedController,
     plant: &StateSpace,
-    client: usize,
-    seed: u64,
-    max_steps: u64,
-    deadline: Option<Instant>,
-    checkpoint_every: u64,
+    plan: ClientPlan,
 ) -> Result<ClientRun, ServeError> {
+    let ClientPlan {
+        client,
+        seed,
+        max_steps,
+        deadline,
+        checkpoint_every,
+    } = plan;
     let io = |context: &str| {
         let context = format!("bench client {client}: {context}");
         move |source| ServeError::Io { context, source }
@@ -143,7 +161,9 @@ pub fn run_client(
     let mut states: Vec<(u64, crate::ControllerState)> = Vec::new();
     let start = Instant::now();
     let mut steps = 0u64;
-    while steps < max_steps && deadline.is_none_or(|d| steps % 64 != 0 || Instant::now() < d) {
+    while steps < max_steps
+        && deadline.is_none_or(|d| !steps.is_multiple_of(64) || Instant::now() < d)
+    {
         plant.output(&x, &mut y);
         for v in y.iter_mut() {
             *v += 0.01 * rng.next_unit();
@@ -174,7 +194,7 @@ pub fn run_client(
         plant.step(&x, &reply.u, &w, &mut xn);
         std::mem::swap(&mut x, &mut xn);
         steps += 1;
-        if checkpoint_every > 0 && steps % checkpoint_every == 0 {
+        if checkpoint_every > 0 && steps.is_multiple_of(checkpoint_every) {
             writer
                 .write_all(b"{\"state\":true}\n")
                 .map_err(io("send"))?;
@@ -258,11 +278,13 @@ pub fn bench_serve(
         addr,
         template,
         plant,
-        0,
-        settings.seed,
-        settings.single_steps,
-        None,
-        settings.checkpoint_every,
+        ClientPlan {
+            client: 0,
+            seed: settings.seed,
+            max_steps: settings.single_steps,
+            deadline: None,
+            checkpoint_every: settings.checkpoint_every,
+        },
     )?;
     let deadline = Instant::now() + Duration::from_secs_f64(settings.seconds.max(0.0));
     let results: Vec<Result<ClientRun, ServeError>> = std::thread::scope(|s| {
@@ -273,11 +295,13 @@ pub fn bench_serve(
                         addr,
                         template,
                         plant,
-                        i + 1,
-                        settings.seed + 1 + i as u64,
-                        u64::MAX,
-                        Some(deadline),
-                        settings.checkpoint_every,
+                        ClientPlan {
+                            client: i + 1,
+                            seed: settings.seed + 1 + i as u64,
+                            max_steps: u64::MAX,
+                            deadline: Some(deadline),
+                            checkpoint_every: settings.checkpoint_every,
+                        },
                     )
                 })
             })

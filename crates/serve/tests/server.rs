@@ -3,7 +3,7 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sightline_lti::{Controller, Mat, StateSpace, StateSpaceController};
-use sightline_serve::bench::run_client;
+use sightline_serve::bench::{run_client, ClientPlan};
 use sightline_serve::server::serve_stream;
 use sightline_serve::{ServeError, ServedController, Server};
 use std::io::{BufRead, BufReader, Write};
@@ -25,6 +25,16 @@ fn served(nk: usize, seed: u64) -> ServedController {
 }
 
 /// The plant the bench client closes the loop with: a stable 2-state, 1-input, 2-output system.
+fn plan(client: usize, seed: u64, max_steps: u64, checkpoint_every: u64) -> ClientPlan {
+    ClientPlan {
+        client,
+        seed,
+        max_steps,
+        deadline: None,
+        checkpoint_every,
+    }
+}
+
 fn plant() -> StateSpace {
     StateSpace::new(
         Mat::from_row_slice(2, 2, &[0.9, 0.1, 0.0, 0.8]),
@@ -190,7 +200,7 @@ fn concurrent_clients_are_independent_and_a_disconnect_harms_no_one() {
         let clients: Vec<_> = (0..4)
             .map(|i| {
                 let (t, p) = (&template, &plant);
-                s.spawn(move || run_client(addr, t, p, i, 100 + i as u64, 3_000, None, 500))
+                s.spawn(move || run_client(addr, t, p, plan(i, 100 + i as u64, 3_000, 500)))
             })
             .collect();
         // A client that sends half a line and vanishes, and one that leaves mid-run.
@@ -213,7 +223,7 @@ fn concurrent_clients_are_independent_and_a_disconnect_harms_no_one() {
     });
     assert!(server.connections() >= 6);
     // The server still takes new clients.
-    let run = run_client(addr, &template, &plant, 9, 7, 100, None, 0).unwrap();
+    let run = run_client(addr, &template, &plant, plan(9, 7, 100, 0)).unwrap();
     assert_eq!(run.steps, 100);
     server.shutdown();
 }
@@ -264,7 +274,7 @@ fn the_stream_transport_answers_every_line_in_order() {
 #[test]
 fn the_bench_check_catches_a_different_controller() {
     let server = Server::bind("127.0.0.1:0", served(8, 5)).unwrap().spawn();
-    let e = run_client(server.addr(), &served(8, 6), &plant(), 0, 1, 50, None, 0).unwrap_err();
+    let e = run_client(server.addr(), &served(8, 6), &plant(), plan(0, 1, 50, 0)).unwrap_err();
     assert!(matches!(e, ServeError::Mismatch { step: 0, .. }), "{e}");
     server.shutdown();
 }
