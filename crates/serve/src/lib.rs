@@ -15,7 +15,7 @@
 //! `u_k = C_K xi_k + D_K y_k`, `xi_0 = 0` ([`ServedController`]); every connection has its own
 //! state. Malformed lines, vectors of the wrong length, non-finite numbers and unknown keys get
 //! an error reply on that line and change nothing; the connection and the server keep running.
-//! See [`server`] for the transport and [`bench`] for the throughput and ordering benchmark.
+//! See [`server`] for the transport and [`mod@bench`] for the throughput and ordering benchmark.
 #![warn(missing_docs)]
 
 pub mod bench;
