@@ -44,8 +44,8 @@
 
 pub use crate::certificate::RobustNorms;
 use crate::certificate::{
-    certify_norms, certify_response, tracked_norms, tracking_selection, Certificate, CertificateSpec,
-    ClosenessSpec,
+    certify_norms, certify_response, tracked_norms, tracking_selection, Certificate,
+    CertificateSpec, ClosenessSpec,
 };
 use crate::error::RobustError;
 use serde::{Deserialize, Serialize};
