@@ -957,7 +957,8 @@ pub fn nominal_lqg(problem: &RobustProblem, eps_e: f64) -> Result<NominalDesign,
                 let (infinite_norms, certificate, diagnosis) =
                     match sightline_lti::closed_loop_norms(sys, &ctrl, &settings) {
                         Ok(nrm) => {
-                            // The one certificate function, on the proven upper bounds.
+                            // The one certificate function, with the infinite-horizon upper
+                            // bounds in place of the FIR norms.
                             let cert = certify_norms(
                                 &problem.certificate_spec(),
                                 &RobustNorms {
