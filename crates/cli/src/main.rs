@@ -1,7 +1,7 @@
 //! `sightline`: perception-based control with guarantees.
 
 use clap::{Parser, Subcommand};
-use sightline::commands::{bench, certify, necessity, robust, synth};
+use sightline::commands::{audit, bench, certify, export, necessity, robust, serve, synth};
 use sightline::config::Config;
 use sightline::{exit, presets, CliError};
 use std::path::PathBuf;
@@ -88,6 +88,93 @@ fn load_experiment<T: serde::de::DeserializeOwned + Default>(
     }
 }
 
+/// The error model and waypoint task on the command line (instead of `--config`).
+#[derive(clap::Args, Debug, Clone)]
+struct ModelArgs {
+    /// Slope bound S.
+    #[arg(long, allow_negative_numbers = true, conflicts_with = "config")]
+    slope: Option<f64>,
+    /// Training error R0.
+    #[arg(long, allow_negative_numbers = true, conflicts_with = "config")]
+    r0: Option<f64>,
+    /// Radius r of the balls around training points.
+    #[arg(long, allow_negative_numbers = true, conflicts_with = "config")]
+    radius: Option<f64>,
+    /// Largest waypoint step Delta_ref (with --r-ref).
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        conflicts_with = "config",
+        requires = "r_ref"
+    )]
+    delta_ref: Option<f64>,
+    /// Distance r_ref of the reference from the training data (with --delta-ref).
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        conflicts_with = "config",
+        requires = "delta_ref"
+    )]
+    r_ref: Option<f64>,
+    /// Tracked states (zero-based, comma-separated; default: all), as `tracking_states`.
+    #[arg(long, value_delimiter = ',', conflicts_with = "config")]
+    tracking_states: Option<Vec<usize>>,
+}
+
+/// The certificate specification of `certify`/`audit`: a config's `[robust]` table, or the flags.
+fn certificate_spec(
+    config: Option<&PathBuf>,
+    model: &ModelArgs,
+    nominal_closeness: Option<f64>,
+) -> Result<sightline_robust::CertificateSpec, CliError> {
+    use sightline_robust::{CertificateSpec, ClosenessSpec};
+    if let Some(p) = config {
+        let cfg = Config::from_path(p)?;
+        let rb = cfg.robust.ok_or_else(|| {
+            CliError::invalid(
+                "robust",
+                format!("{} has no [robust] table with the error model", p.display()),
+            )
+        })?;
+        return Ok(CertificateSpec {
+            slope: rb.slope,
+            r0: rb.r0,
+            radius: rb.radius,
+            closeness: ClosenessSpec::Waypoint {
+                delta_ref: rb.delta_ref,
+                r_ref: rb.r_ref,
+            },
+            tracking_states: rb.tracking_states,
+        });
+    }
+    let need = |v: Option<f64>, name: &str| {
+        v.ok_or_else(|| {
+            CliError::Usage(format!(
+                "--{name} is required (or give --config with a [robust] table)"
+            ))
+        })
+    };
+    let closeness = match (model.delta_ref, model.r_ref, nominal_closeness) {
+        (Some(delta_ref), Some(r_ref), None) => ClosenessSpec::Waypoint { delta_ref, r_ref },
+        (None, None, Some(c)) => ClosenessSpec::Given {
+            nominal_closeness: c,
+        },
+        _ => {
+            return Err(CliError::Usage(
+                "give either --delta-ref and --r-ref (waypoint tracking, Prop. 4.3) or --nominal-closeness"
+                    .into(),
+            ))
+        }
+    };
+    Ok(CertificateSpec {
+        slope: need(model.slope, "slope")?,
+        r0: need(model.r0, "r0")?,
+        radius: need(model.radius, "radius")?,
+        closeness,
+        tracking_states: model.tracking_states.clone(),
+    })
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Solve a synthesis problem (nominal, or robust with a [robust] table) and print a summary.
@@ -100,35 +187,43 @@ enum Command {
         /// Print one JSON object instead of the summary.
         #[arg(long)]
         json: bool,
-        /// Write the system response and state-space controller to this JSON file (atomically).
+        /// Write the controller to this JSON file and, beside it, the same name with `.npz`
+        /// (dense A, B, C, D, dt and the FIR taps for numpy / python-control); both atomically.
         #[arg(long)]
         save: Option<PathBuf>,
     },
     /// Certify a saved controller against a perception-error model (Theorem 4.1).
     Certify {
-        /// A controller file written by `synth --save`.
+        /// A controller file written by `synth --save` (validated before use).
         controller: PathBuf,
-        /// Take the error model from this config's [robust] table.
+        /// Take the error model from this config's [robust] table (no model flags with it).
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Slope bound S.
-        #[arg(long)]
-        slope: Option<f64>,
-        /// Training error R0.
-        #[arg(long)]
-        r0: Option<f64>,
-        /// Radius r of the balls around training points.
-        #[arg(long)]
-        radius: Option<f64>,
-        /// Largest waypoint step Delta_ref (with --r-ref).
-        #[arg(long)]
-        delta_ref: Option<f64>,
-        /// Distance r_ref of the reference from the training data (with --delta-ref).
-        #[arg(long)]
-        r_ref: Option<f64>,
+        #[command(flatten)]
+        model: ModelArgs,
         /// ||xhat - x_d|| given directly (instead of --delta-ref/--r-ref).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true, conflicts_with_all = ["config", "delta_ref", "r_ref"])]
         nominal_closeness: Option<f64>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Adversarial search for disturbance and perception-error sequences inside Theorem 4.1's
+    /// assumptions that try to break a saved controller's certificate (exit 6 on a violation).
+    Audit {
+        /// A controller file written by `synth --save` (validated before use).
+        controller: PathBuf,
+        /// Take the error model and task from this config's [robust] table.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[command(flatten)]
+        model: ModelArgs,
+        /// Steps per simulated sequence (default: 2 T + 1).
+        #[arg(long)]
+        steps: Option<usize>,
+        /// Seed of the randomised search.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -136,7 +231,7 @@ enum Command {
     /// The Section 4.4 example: the robustness condition is necessary as well as sufficient.
     Necessity {
         /// Sampling time of the double integrator.
-        #[arg(long, default_value_t = 0.5)]
+        #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
         dt: f64,
         /// FIR horizon.
         #[arg(long, default_value_t = 200)]
@@ -168,6 +263,41 @@ enum Command {
         /// instead of the syntheses.
         #[arg(long)]
         closed_loop: bool,
+        /// Time `sightline audit` (load, validate, search) of the paper-waypoint-robust robust
+        /// L1 controller instead of the syntheses.
+        #[arg(long, conflicts_with = "closed_loop")]
+        audit: bool,
+        /// Time visual odometry instead: the database build (200 rendered frames) and one
+        /// localisation on one thread, at 800 x 600 and at the experiment's resolution.
+        #[arg(long, conflicts_with = "closed_loop")]
+        vo: bool,
+        /// Query frames per resolution of `--vo`.
+        #[arg(long, default_value_t = 40, requires = "vo")]
+        vo_queries: usize,
+        /// Benchmark `sightline serve` over loopback instead: one lock-step client, then
+        /// --clients concurrent clients for --seconds, every reply checked against a local run.
+        #[arg(long, value_name = "CONTROLLER.json", conflicts_with = "closed_loop")]
+        serve: Option<PathBuf>,
+        /// --serve: steps of the single-client phase.
+        #[arg(long, default_value_t = 100_000, requires = "serve")]
+        steps: u64,
+        /// --serve: concurrent clients of the second phase.
+        #[arg(long, default_value_t = 8, requires = "serve")]
+        clients: usize,
+        /// --serve: duration of the concurrent phase in seconds.
+        #[arg(long, default_value_t = 60.0, requires = "serve")]
+        seconds: f64,
+    },
+    /// Serve a saved controller to another program's loop over line-delimited JSON.
+    Serve {
+        /// A controller file (`synth --save`, `design`, `reduce`).
+        controller: PathBuf,
+        /// Listen on this loopback address (port 0: any free port, printed on stderr).
+        #[arg(long, value_name = "127.0.0.1:PORT", conflicts_with = "stdio")]
+        listen: Option<String>,
+        /// Serve one session on stdin/stdout instead.
+        #[arg(long)]
+        stdio: bool,
     },
     /// List the built-in configs, or print one.
     Presets {
@@ -200,9 +330,15 @@ fn save_if_ok(
     let Some(path) = save else { return Ok(()) };
     match resp {
         Some(resp) if code == exit::OK => {
-            synth::save_controller(&path, &cfg.system, resp, summary)?;
+            let (json, npz) = export::save_paths(&path);
+            synth::save_controller(&json, &cfg.system, resp, summary)?;
+            export::save_npz_beside(&json, &npz)?;
             if !quiet {
-                println!("saved controller to {}", path.display());
+                println!(
+                    "saved controller to {} (and {} for numpy / python-control)",
+                    json.display(),
+                    npz.display()
+                );
             }
         }
         _ => eprintln!(
@@ -235,6 +371,69 @@ fn reproduce_summary<C, D>(s: &sightline_sim::ExperimentSummary<C, D>) -> String
         s.certificate_violations
     ));
     out
+}
+
+/// `bench --audit`: synthesise the paper-waypoint-robust robust L1 controller, save it, and time
+/// the whole `audit` command path (read, validate, search) `runs` times.
+fn bench_audit(runs: usize, json: bool) -> Result<i32, CliError> {
+    let cfg = Config::from_toml(
+        presets::preset("paper-waypoint-robust")?,
+        "preset paper-waypoint-robust",
+    )?;
+    let (r, rep) = robust::run(&cfg)?;
+    let resp = r
+        .response
+        .as_ref()
+        .ok_or_else(|| CliError::Usage("the robust synthesis did not end optimal".into()))?;
+    let dir = std::env::temp_dir().join(format!("sightline-bench-audit-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|source| CliError::Write {
+        path: dir.display().to_string(),
+        source,
+    })?;
+    let path = dir.join("robust_l1.json");
+    let value = serde_json::to_value(&rep).expect("report serialises");
+    synth::save_controller(&path, &cfg.system, resp, value)?;
+    let spec = certificate_spec(
+        None,
+        &ModelArgs {
+            slope: Some(0.25),
+            r0: Some(0.05),
+            radius: Some(1.0),
+            delta_ref: Some(0.01),
+            r_ref: Some(0.05),
+            tracking_states: None,
+        },
+        None,
+    )?;
+    let settings = sightline_robust::AuditSettings::default();
+    let mut times = Vec::with_capacity(runs);
+    let mut last = None;
+    for _ in 0..runs {
+        let t0 = std::time::Instant::now();
+        let a = audit::run(&path, &spec, &settings)?;
+        times.push(t0.elapsed().as_secs_f64());
+        last = Some(a);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    times.sort_by(f64::total_cmp);
+    let median = times[times.len() / 2];
+    let a = last.expect("runs >= 1");
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"case": "audit paper-waypoint-robust robust L1 (T = 200)", "runs": runs,
+                "median_seconds": median, "min_seconds": times[0], "worst_found": a.worst_found,
+                "bound": a.bound, "violation": a.violation})
+        );
+    } else {
+        println!(
+            "audit of the paper-waypoint-robust robust L1 controller (T = 200, {} steps, read + validate + 3 methods): median {median:.3} s over {runs} runs (min {:.3} s); worst_found / bound = {:.4}",
+            a.steps,
+            times[0],
+            a.worst_found / a.bound.unwrap_or(f64::NAN)
+        );
+    }
+    Ok(audit::exit_code(&a))
 }
 
 fn run(cli: Cli) -> Result<i32, CliError> {
@@ -278,62 +477,12 @@ fn run(cli: Cli) -> Result<i32, CliError> {
         Command::Certify {
             controller,
             config,
-            slope,
-            r0,
-            radius,
-            delta_ref,
-            r_ref,
+            model,
             nominal_closeness,
             json,
         } => {
-            let mut inputs = match config {
-                Some(p) => {
-                    let cfg = Config::from_path(&p)?;
-                    let rb = cfg.robust.ok_or_else(|| {
-                        CliError::invalid(
-                            "robust",
-                            format!("{} has no [robust] table with the error model", p.display()),
-                        )
-                    })?;
-                    certify::CertifyInputs {
-                        slope: rb.slope,
-                        r0: rb.r0,
-                        radius: rb.radius,
-                        delta_ref: Some(rb.delta_ref),
-                        r_ref: Some(rb.r_ref),
-                        nominal_closeness: None,
-                        tracking_states: rb.tracking_states,
-                    }
-                }
-                None => {
-                    let need = |v: Option<f64>, name: &str| {
-                        v.ok_or_else(|| {
-                            CliError::Usage(format!(
-                                "--{name} is required (or give --config with a [robust] table)"
-                            ))
-                        })
-                    };
-                    certify::CertifyInputs {
-                        slope: need(slope, "slope")?,
-                        r0: need(r0, "r0")?,
-                        radius: need(radius, "radius")?,
-                        delta_ref,
-                        r_ref,
-                        nominal_closeness,
-                        tracking_states: None,
-                    }
-                }
-            };
-            if let Some(v) = slope {
-                inputs.slope = v;
-            }
-            if let Some(v) = r0 {
-                inputs.r0 = v;
-            }
-            if let Some(v) = radius {
-                inputs.radius = v;
-            }
-            let rep = certify::run(&controller, &inputs)?;
+            let spec = certificate_spec(config.as_ref(), &model, nominal_closeness)?;
+            let rep = certify::run(&controller, &spec)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&rep).expect("json"));
             } else {
@@ -344,6 +493,28 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             } else {
                 exit::NOT_CERTIFIED
             })
+        }
+        Command::Audit {
+            controller,
+            config,
+            model,
+            steps,
+            seed,
+            json,
+        } => {
+            let spec = certificate_spec(config.as_ref(), &model, None)?;
+            let settings = sightline_robust::AuditSettings {
+                steps,
+                seed,
+                ..Default::default()
+            };
+            let rep = audit::run(&controller, &spec, &settings)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rep).expect("json"));
+            } else {
+                print!("{}", audit::print_human(&controller, &rep));
+            }
+            Ok(audit::exit_code(&rep))
         }
         Command::Necessity {
             dt,
@@ -452,14 +623,55 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                 })
             }
         },
+        Command::Serve {
+            controller,
+            listen,
+            stdio,
+        } => {
+            serve::run(&controller, listen.as_deref(), stdio)?;
+            Ok(exit::OK)
+        }
         Command::Bench {
             runs,
             quick,
             json,
             closed_loop,
+            audit: audit_bench,
+            vo,
+            vo_queries,
+            serve: serve_file,
+            steps,
+            clients,
+            seconds,
         } => {
             if runs == 0 {
                 return Err(CliError::Usage("--runs must be at least 1".into()));
+            }
+            if audit_bench {
+                return bench_audit(runs, json);
+            }
+            if vo {
+                return bench::run_vo(vo_queries, json);
+            }
+            if let Some(file) = serve_file {
+                if !(seconds.is_finite() && seconds >= 0.0) {
+                    return Err(CliError::Usage(format!(
+                        "--seconds {seconds}: give a duration >= 0"
+                    )));
+                }
+                let settings = sightline_serve::bench::ServeBenchSettings {
+                    single_steps: steps,
+                    clients,
+                    seconds,
+                    ..Default::default()
+                };
+                let rep = serve::bench(&file, &settings)?;
+                if json {
+                    println!("{}", serde_json::to_string_pretty(&rep).expect("json"));
+                } else {
+                    print!("{}", serve::markdown(&rep));
+                }
+                return Ok(exit::OK);
             }
             if closed_loop {
                 let mut results = Vec::with_capacity(runs);

@@ -38,6 +38,7 @@ pub mod progress;
 pub mod report;
 pub mod rollout;
 pub mod summary;
+pub mod vo;
 
 use std::path::Path;
 use std::time::{Instant, SystemTime};

@@ -1,7 +1,11 @@
 //! The subcommands.
 
+pub mod audit;
 pub mod bench;
 pub mod certify;
+pub mod controller_file;
+pub mod export;
 pub mod necessity;
 pub mod robust;
+pub mod serve;
 pub mod synth;
