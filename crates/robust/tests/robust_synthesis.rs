@@ -59,6 +59,11 @@ fn objective_of(kind: &str) -> RobustObjective {
 /// Relative agreement between two interior-point solutions (tolerance 1e-8) of equivalent
 /// formulations; degenerate LP optima are accurate to ~1e-8 relative, we allow 1e-6.
 const REL: f64 = 1e-6;
+/// At `T = 200` the programs are four times larger and the objective is sensitive to the active
+/// `gamma` row (a violation within the solvers' 1e-8 feasibility tolerance moves it): measured
+/// 1.6e-6 relative on the strictly proper H2 case at `gamma = 1`, so 1e-5 there. A missing or
+/// wrong row changes the objective in the 2nd-3rd digit.
+const REL_T200: f64 = 1e-5;
 
 #[test]
 fn fixed_gamma_programs_match_reference() {
@@ -78,7 +83,8 @@ fn fixed_gamma_programs_match_reference() {
                 assert_eq!(s.status, SynthesisStatus::Optimal, "{label}");
                 let reference = f["optimal_value"].as_f64().unwrap();
                 let rel = (s.objective - reference).abs() / reference;
-                assert!(rel < REL, "{label}: {} vs {reference}", s.objective);
+                let tol = if t >= 200 { REL_T200 } else { REL };
+                assert!(rel < tol, "{label}: {} vs {reference}", s.objective);
             }
             other => panic!("unexpected status {other}"),
         }
