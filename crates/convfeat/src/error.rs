@@ -123,9 +123,6 @@ pub enum ConvFeatError {
         /// What this build reads.
         expected: &'static str,
     },
-    /// Writing a file atomically failed.
-    #[error(transparent)]
-    Write(#[from] sightline_report::ReportError),
 }
 
 pub(crate) fn check_positive_size(what: &'static str, value: usize) -> Result<(), ConvFeatError> {

@@ -196,8 +196,11 @@ impl ConvMap {
             source,
         })?;
         bytes.push(b'\n');
-        sightline_report::write_atomic(path, &bytes)?;
-        Ok(())
+        sightline_atomic::write_atomic(path, &bytes).map_err(|source| ConvFeatError::Io {
+            op: "write",
+            path: path.to_path_buf(),
+            source,
+        })
     }
 
     /// Reads a map written by [`ConvMap::save_json`] (validating it).
