@@ -1,7 +1,7 @@
 //! `sightline`: perception-based control with guarantees.
 
 use clap::{Parser, Subcommand};
-use sightline::commands::{bench, certify, necessity, robust, synth};
+use sightline::commands::{bench, certify, necessity, render, robust, synth};
 use sightline::config::Config;
 use sightline::{exit, presets, CliError};
 use std::path::PathBuf;
@@ -123,6 +123,55 @@ enum Command {
         /// instead of the syntheses.
         #[arg(long)]
         closed_loop: bool,
+        /// Time the dashboard camera renderer (frames along the reference loop) instead of the
+        /// syntheses: prints frames_per_second (render only) and frames_per_second_png.
+        #[arg(long, conflicts_with = "closed_loop")]
+        render: bool,
+        /// Image width for --render.
+        #[arg(long, default_value_t = 800, requires = "render")]
+        width: u32,
+        /// Image height for --render.
+        #[arg(long, default_value_t = 600, requires = "render")]
+        height: u32,
+        /// Frames timed by --render (medians over them; at least 100).
+        #[arg(long, default_value_t = 200, requires = "render")]
+        frames: usize,
+        /// With --render: also time image sizes from 200x150 to 1600x1200 and the scene cut to
+        /// fewer objects (how the time scales).
+        #[arg(long, requires = "render")]
+        scaling: bool,
+    },
+    /// Render dashboard camera frames of the built-in street scene (PNG, depth, frame folders).
+    Render {
+        /// Vehicle pose X,Y,YAW: metres, metres, degrees in Sightline's right-handed world frame
+        /// (x east, y north, yaw counter-clockwise from +x). `0,0,0` is on the reference loop.
+        #[arg(long, allow_hyphen_values = true, conflicts_with = "trajectory")]
+        pose: Option<String>,
+        /// Render every pose of this CSV (header naming x,y,yaw, optionally frame; metres and
+        /// degrees) into the directory --out: frame_00000.png ..., poses.csv, intrinsics.json.
+        #[arg(long)]
+        trajectory: Option<PathBuf>,
+        /// Image width in pixels (intrinsics scale for a 90 degree horizontal field of view).
+        #[arg(long, default_value_t = 800)]
+        width: u32,
+        /// Image height in pixels.
+        #[arg(long, default_value_t = 600)]
+        height: u32,
+        /// Seed of the procedural town.
+        #[arg(long, default_value_t = 0)]
+        scene_seed: u64,
+        /// n x n samples per pixel (anti-aliasing; 1 to 8).
+        #[arg(long, default_value_t = 1)]
+        supersample: u32,
+        /// Output PNG (with --pose) or directory (with --trajectory).
+        #[arg(long)]
+        out: PathBuf,
+        /// With --pose: also write the depth map (metres along the optical axis, float32 .npy).
+        #[arg(long)]
+        depth: Option<PathBuf>,
+        /// Replace existing output.
+        #[arg(long)]
+        force: bool,
     },
     /// List the built-in configs, or print one.
     Presets {
@@ -369,14 +418,47 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                 })
             }
         },
+        Command::Render {
+            pose,
+            trajectory,
+            width,
+            height,
+            scene_seed,
+            supersample,
+            out,
+            depth,
+            force,
+        } => {
+            let msg = render::run(&render::RenderArgs {
+                pose,
+                trajectory,
+                width,
+                height,
+                supersample,
+                scene_seed,
+                out,
+                depth,
+                force,
+            })?;
+            println!("{msg}");
+            Ok(exit::OK)
+        }
         Command::Bench {
             runs,
             quick,
             json,
             closed_loop,
+            render: render_bench,
+            width,
+            height,
+            frames,
+            scaling,
         } => {
             if runs == 0 {
                 return Err(CliError::Usage("--runs must be at least 1".into()));
+            }
+            if render_bench {
+                return render::bench_command(width, height, frames, scaling, json);
             }
             if closed_loop {
                 let mut results = Vec::with_capacity(runs);

@@ -81,12 +81,12 @@ pub(crate) struct ColumnHit {
     s_in: f32,
     /// Face entered: 0 = -a, 1 = +a, 2 = -b, 3 = +b.
     face: u8,
-    /// Coordinate along the face (metres from its edge), its change per sample column, and the
-    /// face's width.
+    /// Coordinate along the face (metres from its edge) and its change per sample column.
     u: f32,
     du: f32,
-    width: f32,
     light: f32,
+    /// Texture factors that depend on the column only (see `column_factors`).
+    cu: [f32; 4],
 }
 
 /// Rows `v0..=v1` (sample rows) of a column see `hit`.
@@ -198,6 +198,7 @@ struct Ctx<'a> {
     xn_max: f64,
     ring: Ring,
     sun: [f64; 2],
+    noise: &'static [f32],
 }
 
 /// Ground bands around the ring centre (radii, metres).
@@ -221,6 +222,7 @@ const HORIZON: [f32; 3] = [0.82, 0.86, 0.92];
 const ZENITH: [f32; 3] = [0.33, 0.52, 0.84];
 const DOOR: [f32; 3] = [0.28, 0.18, 0.11];
 const WHITE: [f32; 3] = [0.92, 0.92, 0.90];
+const FRAME: [f32; 3] = [0.80, 0.80, 0.77];
 /// Distance (metres) at which haze reaches half strength.
 const HAZE: f32 = 900.0;
 
@@ -276,6 +278,7 @@ impl<'a> Ctx<'a> {
                 centre_line: (r - 0.5 * w) as f32,
             },
             sun: [sun_az.cos(), sun_az.sin()],
+            noise: noise_table(),
         }
     }
 
@@ -371,8 +374,13 @@ impl<'a> Ctx<'a> {
                 face,
                 u,
                 du,
-                width: 2.0 * p.half[j],
                 light: p.light[face as usize],
+                cu: column_factors(
+                    &self.scene.boxes[p.obj as usize],
+                    u,
+                    du.abs().max(1e-5),
+                    2.0 * p.half[j],
+                ),
             };
             // Insert sorted by entry distance, keeping the nearest MAX_HITS.
             let mut pos = nh;
@@ -561,45 +569,51 @@ impl<'a> Ctx<'a> {
         let c = match b.texture {
             Texture::Plain => scale(b.colour, light),
             Texture::Sign => {
-                let inner = interval(u, 0.05, hit.width - 0.05, fu)
-                    * interval(v, 0.05, (z1 - z0) - 0.05, fv);
+                let inner = hit.cu[0] * interval(v, 0.05, (z1 - z0) - 0.05, fv);
                 scale(mix(WHITE, b.colour, inner), light)
             }
             Texture::Leaves => {
-                let n1 =
-                    value_noise(u * 3.0 + 17.0 * hit.face as f32, v * 3.0) * fade(fu.max(fv), 0.33);
-                let n2 = value_noise(u * 0.9 + 5.0, v * 0.9 + 3.0) * fade(fu.max(fv), 1.1);
+                let n1 = octave(
+                    self.noise,
+                    u * 3.0 + 17.0 * hit.face as f32,
+                    v * 3.0,
+                    fade(fu.max(fv), 0.33),
+                );
+                let n2 = octave(
+                    self.noise,
+                    u * 0.9 + 5.0,
+                    v * 0.9 + 3.0,
+                    fade(fu.max(fv), 1.1),
+                );
                 scale(b.colour, light * (1.0 + 0.35 * n1 + 0.2 * n2))
             }
             Texture::Facade {
-                period,
-                window_w,
                 storey,
                 window_h,
                 sill,
                 glass,
+                ..
             } => {
                 let height = z1 - z0;
                 // Slightly darker near the ground (a smooth gradient).
                 let wall = scale(b.colour, light * (0.86 + 0.14 * (v / 2.5).min(1.0)));
-                let margin = interval(u, 0.7, hit.width - 0.7, fu);
-                let off = 0.5 * (period - window_w) + 0.5 * (hit.width % period);
-                let cols = pulse(u, period, off, window_w, fu) * margin;
+                let cols = hit.cu[0];
                 let glass = mix(glass, HORIZON, 0.25 * (v / height.max(1.0)));
                 let glass = scale(glass, 0.85 + 0.15 * light);
                 if v < storey {
                     // Ground floor: a door in the middle of the face and shop windows.
-                    let mid = 0.5 * hit.width;
-                    let door = interval(u, mid - 0.6, mid + 0.6, fu) * interval(v, 0.0, 2.3, fv);
-                    let shop = cols
-                        * interval(v, 0.8, 2.6, fv)
-                        * (1.0 - interval(u, mid - 1.2, mid + 1.2, fu));
+                    let door = hit.cu[1] * interval(v, 0.0, 2.3, fv);
+                    let shop = hit.cu[2] * interval(v, 0.8, 2.6, fv);
                     let c = mix(wall, glass, shop);
                     mix(c, scale(DOOR, light), door)
                 } else {
                     let top = interval(v, storey, height - 0.7, fv);
                     let rows = pulse(v, storey, sill, window_h, fv);
-                    mix(wall, glass, cols * rows * top)
+                    // Window frames: a mullion (per column) and a transom at 60% height.
+                    let transom = pulse(v, storey, sill + 0.6 * window_h - 0.05, 0.1, fv);
+                    let bars = 1.0 - (1.0 - hit.cu[3]) * (1.0 - transom);
+                    let pane = mix(glass, FRAME, bars);
+                    mix(wall, pane, cols * rows * top)
                 }
             }
         };
@@ -615,38 +629,61 @@ impl<'a> Ctx<'a> {
             ((n[0] * dp[0] + n[1] * dp[1]).abs() + (n[0] * dpr[0] + n[1] * dpr[1]).abs()).max(1e-5);
         let fx = dp[0].abs() + dpr[0].abs();
         let fy = dp[1].abs() + dpr[1].abs();
-        let fiso = fx.max(fy);
         let h = 0.5 * fr;
         let e = &self.ring.edges;
-        let mut c = [0.0f32; 3];
+        let lo_edge = |k: usize| if k == 0 { f32::NEG_INFINITY } else { e[k - 1] };
+        let hi_edge = |k: usize| if k == 6 { f32::INFINITY } else { e[k] };
         // Band k spans [e[k-1], e[k]) (open ends at k = 0 and 6).
+        let kb = e.iter().filter(|&&x| x <= rho).count();
+        if rho - h >= lo_edge(kb) && rho + h <= hi_edge(kb) {
+            // The whole footprint lies in one band (most pixels).
+            return self.band_colour(kb, p, rho, n, dp, dpr, fr, fx, fy);
+        }
+        let mut c = [0.0f32; 3];
         for k in 0..7 {
-            let a = if k == 0 { f32::NEG_INFINITY } else { e[k - 1] };
-            let b = if k == 6 { f32::INFINITY } else { e[k] };
-            let overlap = (rho + h).min(b) - (rho - h).max(a);
+            let overlap = (rho + h).min(hi_edge(k)) - (rho - h).max(lo_edge(k));
             if overlap <= 0.0 {
                 continue;
             }
             let wgt = (overlap / (2.0 * h)).min(1.0);
-            let bc = match k {
-                0 => {
-                    let n1 = value_noise(p[0] * 0.7, p[1] * 0.7) * fade(fiso, 1.4);
-                    let n2 = value_noise(p[0] * 3.0 + 7.0, p[1] * 3.0) * fade(fiso, 0.33);
-                    scale(GRASS, 1.0 + 0.15 * n1 + 0.12 * n2)
-                }
-                1 | 5 => paving(p, fx, fy),
-                2 | 4 => KERB,
-                3 => self.road(p, rho, n, dp, dpr, fr, fiso),
-                _ => {
-                    let n1 = value_noise(p[0] * 2.0 + 3.0, p[1] * 2.0) * fade(fiso, 0.5);
-                    scale(GRAVEL, 1.0 + 0.1 * n1)
-                }
-            };
+            let bc = self.band_colour(k, p, rho, n, dp, dpr, fr, fx, fy);
             c[0] += wgt * bc[0];
             c[1] += wgt * bc[1];
             c[2] += wgt * bc[2];
         }
         c
+    }
+
+    /// The colour of ground band `k` at `p`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn band_colour(
+        &self,
+        k: usize,
+        p: [f32; 2],
+        rho: f32,
+        n: [f32; 2],
+        dp: [f32; 2],
+        dpr: [f32; 2],
+        fr: f32,
+        fx: f32,
+        fy: f32,
+    ) -> [f32; 3] {
+        let fiso = fx.max(fy);
+        match k {
+            0 => {
+                let n1 = octave(self.noise, p[0] * 0.7, p[1] * 0.7, fade(fiso, 1.4));
+                let n2 = octave(self.noise, p[0] * 3.0 + 7.0, p[1] * 3.0, fade(fiso, 0.33));
+                scale(GRASS, 1.0 + 0.2 * n1 + 0.25 * n2)
+            }
+            1 | 5 => paving(p, fx, fy),
+            2 | 4 => KERB,
+            3 => self.road(p, rho, n, dp, dpr, fr, fiso),
+            _ => {
+                let n1 = octave(self.noise, p[0] * 2.0 + 3.0, p[1] * 2.0, fade(fiso, 0.5));
+                scale(GRAVEL, 1.0 + 0.1 * n1)
+            }
+        }
     }
 
     /// Asphalt with edge lines and the dashed centre line.
@@ -662,9 +699,15 @@ impl<'a> Ctx<'a> {
         fiso: f32,
     ) -> [f32; 3] {
         let e = &self.ring.edges;
-        let n1 = value_noise(p[0] * 1.1, p[1] * 1.1) * fade(fiso, 0.9);
-        let n2 = value_noise(p[0] * 4.0 + 11.0, p[1] * 4.0) * fade(fiso, 0.25);
-        let base = scale(ASPHALT, 1.0 + 0.10 * n1 + 0.08 * n2);
+        let n1 = octave(self.noise, p[0] * 1.1, p[1] * 1.1, fade(fiso, 0.9));
+        let n2 = octave(self.noise, p[0] * 4.0 + 11.0, p[1] * 4.0, fade(fiso, 0.25));
+        let n3 = octave(
+            self.noise,
+            p[0] * 9.0 + 3.0,
+            p[1] * 9.0 + 5.0,
+            fade(fiso, 0.11),
+        );
+        let base = scale(ASPHALT, 1.0 + 0.14 * n1 + 0.12 * n2 + 0.12 * n3);
         let lw = 0.15;
         let mut m = interval(rho, e[2] + 0.3, e[2] + 0.3 + lw, fr)
             + interval(rho, e[3] - 0.3 - lw, e[3] - 0.3, fr);
@@ -685,13 +728,36 @@ impl<'a> Ctx<'a> {
     }
 }
 
+/// The texture factors of a box face that depend only on the coordinate `u` along the face
+/// (footprint `fu`, face width `width`), computed once per column: for facades the window
+/// columns (inside a 0.7 m margin), the door and the shop windows (outside the door's
+/// surround); for signs the panel inside its border.
+fn column_factors(b: &SceneBox, u: f32, fu: f32, width: f32) -> [f32; 4] {
+    match b.texture {
+        Texture::Facade {
+            period, window_w, ..
+        } => {
+            let margin = interval(u, 0.7, width - 0.7, fu);
+            let off = 0.5 * (period - window_w) + 0.5 * (width % period);
+            let cols = pulse(u, period, off, window_w, fu) * margin;
+            let mid = 0.5 * width;
+            let door = interval(u, mid - 0.6, mid + 0.6, fu);
+            let shop = cols * (1.0 - interval(u, mid - 1.2, mid + 1.2, fu));
+            let mullion = pulse(u, period, off + 0.5 * window_w - 0.05, 0.1, fu);
+            [cols, door, shop, mullion]
+        }
+        Texture::Sign => [interval(u, 0.05, width - 0.05, fu), 0.0, 0.0, 0.0],
+        _ => [0.0; 4],
+    }
+}
+
 /// Paving slabs (0.75 m, world-aligned) with joints and a little per-slab variation.
 fn paving(p: [f32; 2], fx: f32, fy: f32) -> [f32; 3] {
     const P: f32 = 0.75;
     let jx = pulse(p[0], P, 0.0, 0.035, fx);
     let jy = pulse(p[1], P, 0.0, 0.035, fy);
     let joint = 1.0 - (1.0 - jx) * (1.0 - jy);
-    let cell = hash2((p[0] / P).floor() as i32, (p[1] / P).floor() as i32);
+    let cell = hash2(ffloor(p[0] / P) as i32, ffloor(p[1] / P) as i32);
     let var = (cell - 0.5) * 0.12 * fade(fx.max(fy), P);
     mix(scale(PAVING, 1.0 + var), JOINT, joint)
 }
@@ -740,7 +806,7 @@ fn pulse(x: f32, period: f32, a: f32, d: f32, w: f32) -> f32 {
         return d / period;
     }
     let integral = |t: f32| {
-        let q = ((t - a) / period).floor();
+        let q = ffloor((t - a) / period);
         q * d + (t - a - q * period).clamp(0.0, d)
     };
     ((integral(x + 0.5 * w) - integral(x - 0.5 * w)) / w).clamp(0.0, 1.0)
@@ -752,6 +818,42 @@ fn pulse(x: f32, period: f32, a: f32, d: f32, w: f32) -> f32 {
 fn fade(w: f32, lambda: f32) -> f32 {
     let t = (1.0 - w / lambda).clamp(0.0, 1.0);
     t * t
+}
+
+/// `floor(x)` without the libm call (baseline x86-64 has no SSE4.1 `roundss`); exact for
+/// `|x| < 2^31`, and finite nonsense (never a panic) beyond.
+#[inline]
+fn ffloor(x: f32) -> f32 {
+    let i = x as i32 as f32;
+    if i > x {
+        i - 1.0
+    } else {
+        i
+    }
+}
+
+/// `w * value_noise(x, y)`, skipping the lookup when the octave has faded out (`w = 0`).
+#[inline]
+fn octave(table: &[f32], x: f32, y: f32, w: f32) -> f32 {
+    if w > 0.0 {
+        w * value_noise(table, x, y)
+    } else {
+        0.0
+    }
+}
+
+/// Side of the lattice of the noise table (a power of two).
+const NOISE_SIDE: usize = 128;
+
+/// Lattice values of the value noise, `hash2` tabulated once (the table repeats every
+/// `NOISE_SIDE` lattice units, 32 m and more at the frequencies used).
+fn noise_table() -> &'static [f32] {
+    static TABLE: std::sync::OnceLock<Vec<f32>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        (0..NOISE_SIDE * NOISE_SIDE)
+            .map(|k| 2.0 * hash2((k % NOISE_SIDE) as i32, (k / NOISE_SIDE) as i32) - 1.0)
+            .collect()
+    })
 }
 
 /// Deterministic hash of a lattice point to `[0, 1)`.
@@ -766,20 +868,24 @@ fn hash2(i: i32, j: i32) -> f32 {
     (h >> 8) as f32 / (1u32 << 24) as f32
 }
 
-/// Smooth value noise in `[-1, 1]` with unit lattice spacing.
+/// Smooth value noise in `[-1, 1]` with unit lattice spacing (bilinear in the lattice values
+/// with a smoothstep weight).
 #[inline]
-fn value_noise(x: f32, y: f32) -> f32 {
-    let (xf, yf) = (x.floor(), y.floor());
-    let (i, j) = (xf as i32, yf as i32);
+fn value_noise(table: &[f32], x: f32, y: f32) -> f32 {
+    let (xf, yf) = (ffloor(x), ffloor(y));
+    let m = NOISE_SIDE as i32 - 1;
+    let (i, j) = (xf as i32 & m, yf as i32 & m);
+    let (i1, j1) = ((i + 1) & m, (j + 1) & m);
     let (tx, ty) = (x - xf, y - yf);
     let (sx, sy) = (tx * tx * (3.0 - 2.0 * tx), ty * ty * (3.0 - 2.0 * ty));
-    let a = hash2(i, j);
-    let b = hash2(i + 1, j);
-    let c = hash2(i, j + 1);
-    let d = hash2(i + 1, j + 1);
+    let at = |i: i32, j: i32| table[(j as usize) * NOISE_SIDE + i as usize];
+    let a = at(i, j);
+    let b = at(i1, j);
+    let c = at(i, j1);
+    let d = at(i1, j1);
     let top = a + (b - a) * sx;
     let bot = c + (d - c) * sx;
-    2.0 * (top + (bot - top) * sy) - 1.0
+    top + (bot - top) * sy
 }
 
 #[cfg(test)]
