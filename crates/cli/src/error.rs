@@ -50,6 +50,12 @@ pub enum CliError {
     /// The synthetic experiment failed (bad config, existing results, I/O).
     #[error(transparent)]
     Sim(#[from] sightline_sim::SimError),
+    /// Serving a controller failed (address, socket).
+    #[error(transparent)]
+    Serve(#[from] sightline_serve::ServeError),
+    /// Exporting, designing or reducing a controller failed.
+    #[error(transparent)]
+    Deploy(#[from] sightline_deploy::DeployError),
     /// Command-line usage.
     #[error("{0}")]
     Usage(String),
@@ -58,8 +64,20 @@ pub enum CliError {
 impl CliError {
     /// Exit code for this error.
     pub fn exit_code(&self) -> i32 {
+        use sightline_report::ReportError;
+        use sightline_sim::SimError;
         match self {
             CliError::Write { .. } => exit::FAILURE,
+            // An output that cannot be written (README: exit code 1), not bad input.
+            CliError::Sim(SimError::Report(
+                ReportError::Io { .. } | ReportError::NotADirectory { .. },
+            ))
+            | CliError::Sim(SimError::Vision(sightline_vision::VisionError::Io { .. })) => {
+                exit::FAILURE
+            }
+            CliError::Serve(sightline_serve::ServeError::Io { .. })
+            | CliError::Serve(sightline_serve::ServeError::Mismatch { .. }) => exit::FAILURE,
+            CliError::Deploy(e) if !e.is_bad_input() => exit::FAILURE,
             _ => exit::BAD_INPUT,
         }
     }

@@ -4,6 +4,7 @@
 use serde_json::Value;
 use sightline_lti::{matrix::from_rows, Mat, StateSpace};
 use sightline_robust::synthesis::*;
+use sightline_robust::RobustError;
 use sightline_robust::Verdict;
 use sightline_sls::{synthesize, SynthesisStatus};
 
@@ -64,9 +65,7 @@ fn fixed_gamma_programs_match_reference() {
     let fx = fixture();
     for f in fx["fixed_gamma"].as_array().unwrap() {
         let t = f["horizon"].as_u64().unwrap() as usize;
-        if t != 50 {
-            continue; // T = 200 is covered by the benchmark; keep the suite fast
-        }
+        // T = 50 and T = 200 (issue 7, item 9: T = 200 was skipped).
         let ft = f["feedthrough"].as_bool().unwrap();
         let kind = f["objective"].as_str().unwrap();
         let gamma = f["parameters"]["gamma"].as_f64().unwrap();
@@ -114,12 +113,35 @@ fn gamma_min_and_search_match_or_beat_reference() {
             (gm - gm_ref).abs() / gm_ref < 2e-6,
             "{label}: gamma_min {gm} vs {gm_ref}"
         );
-        // "An objective at least as good": the reference's best is accurate to ~1e-6 relative.
+        // Close to the reference from both sides: no worse than its best (accurate to ~1e-6
+        // relative), and not better by more than the search's own resolution (a program that
+        // missed a constraint would be clearly better).
         let best_ref = g["best_objective"].as_f64().unwrap();
         let obj = r.objective.unwrap();
         assert!(
             obj <= best_ref * (1.0 + 1e-6),
             "{label}: {obj} vs reference {best_ref}"
+        );
+        assert!(
+            obj >= best_ref * (1.0 - 1e-4),
+            "{label}: {obj} is far below the reference {best_ref}: a constraint is missing?"
+        );
+        // Every constraint, recomputed from the response alone.
+        let resp = r.response.as_ref().unwrap();
+        let res = resp.achievability_residuals(&p.system).max();
+        assert!(res <= 1e-7, "{label}: achievability residual {res}");
+        let xe = sightline_sls::norms::l1(&resp.phi_xe);
+        let trk = sightline_sls::norms::l1(&resp.phi_xw_h(p.system.h()));
+        let (s_, r0, rad) = (p.model.slope, p.model.r0, p.model.radius);
+        let (dref, rref) = (p.task.delta_ref, p.task.r_ref);
+        let robustness = (s_ + r0 / rad) * xe + dref / rad * trk + rref / rad;
+        assert!(robustness <= 1.0, "{label}: robustness row {robustness}");
+        let g_sel = r.gamma.unwrap();
+        let c = s_.max(1.0);
+        let gamma_row = c * (dref * trk + rref) + r0 - g_sel * (1.0 - s_ * xe);
+        assert!(
+            gamma_row <= 1e-8,
+            "{label}: gamma row violated by {gamma_row}"
         );
         // The search never reports a gamma below gamma_min, and records every evaluation.
         assert!(r.gamma.unwrap() > gm);
@@ -200,6 +222,23 @@ fn invalid_parameters_are_errors() {
     let mut p = problem(50, false, RobustObjective::L1);
     p.model.r0 = f64::NAN;
     assert!(robust_synthesis(&p).is_err());
+    // Issue 7, item 8: objective_flatness was not validated (and documented as 1e-7 while the
+    // default is 1e-8).
+    assert_eq!(SearchSettings::default().objective_flatness, 1e-8);
+    for bad in [f64::NAN, -1e-8, 1.0, f64::INFINITY] {
+        let mut p = problem(50, false, RobustObjective::L1);
+        p.search.objective_flatness = bad;
+        assert!(
+            matches!(
+                p.validate(),
+                Err(RobustError::InvalidParameter {
+                    name: "objective_flatness",
+                    ..
+                })
+            ),
+            "objective_flatness = {bad}"
+        );
+    }
 }
 
 #[test]
@@ -209,8 +248,10 @@ fn nominal_designs_solve_and_are_stable() {
     // objective at gamma = R0 can only be lower than the robust optimum at any gamma >= R0.
     let l1 = nominal_l1(&p, 0.05).unwrap();
     let robust = robust_synthesis(&p).unwrap();
+    assert_eq!(l1.status, SynthesisStatus::Optimal);
     assert!(l1.objective <= robust.objective.unwrap());
-    assert!(l1.response.achievability_residuals(&p.system).max() < 1e-7);
+    let l1r = l1.response.as_ref().unwrap();
+    assert!(l1r.achievability_residuals(&p.system).max() < 1e-7);
     // Nominal LQG: the Kalman DARE needs regularisation on this plant (H = -C^T), and the
     // closed loop is stable (the cost is finite only then) with a decayed truncated response.
     let lqg = nominal_lqg(&p, 0.05).unwrap();
@@ -220,9 +261,8 @@ fn nominal_designs_solve_and_are_stable() {
     let rho = sightline_lti::closed_loop::closed_loop_spectral_radius(&p.system, ctrl).unwrap();
     assert!(rho < 1.0);
     // The LQG responses are exact impulse responses of a realisable loop: achievable.
-    assert!(
-        lqg.response.achievability_residuals(&p.system).max() < 1e-9 + lqg.truncation_tail * 10.0
-    );
+    let lr = lqg.response.as_ref().unwrap();
+    assert!(lr.achievability_residuals(&p.system).max() < 1e-9 + lqg.truncation_tail * 10.0);
     assert!(nominal_lqg(&p, 0.0).is_err());
 }
 
@@ -287,4 +327,71 @@ fn gamma_row_is_implied_at_and_above_gamma_cap() {
     let r = robust_synthesis(&p).unwrap();
     assert!(r.gamma.unwrap() <= cap);
     assert!(r.search.iter().all(|s| s.gamma <= cap * (1.0 + 1e-12)));
+}
+
+/// Regression (issue 7, item 3): `nominal_l1` discarded the solver status, so a solve stopped by
+/// the iteration limit surfaced as an invalid-parameter error about the horizon (and an
+/// inaccurate response as a good one). The typed status is returned as is.
+#[test]
+fn nominal_l1_returns_the_solver_status() {
+    let mut p = problem(50, false, RobustObjective::L1);
+    p.solver.max_iter = 2;
+    let d = nominal_l1(&p, 0.05).expect("a solver outcome is not a bad-input error");
+    assert_eq!(d.status, SynthesisStatus::IterationLimit);
+    assert!(d.response.is_none() && d.certificate.is_none());
+    assert!(d.objective.is_nan());
+    assert!(d.diagnosis.is_some());
+    let ok = nominal_l1(&problem(50, false, RobustObjective::L1), 0.05).unwrap();
+    assert_eq!(ok.status, SynthesisStatus::Optimal);
+}
+
+/// Regression (issue 7, item 4): the nominal LQG certificate used the closed-loop response cut
+/// at `T`, whose tail is not small. It must use infinite-horizon norms: at least the norms of a
+/// truncation 40 times longer (computed here independently from the state-space loop), and
+/// within the stated tail tolerance of them.
+#[test]
+fn nominal_lqg_certificate_uses_infinite_horizon_norms() {
+    let mut p = problem(50, false, RobustObjective::L1);
+    p.task.tracking_states = Some(vec![0, 2]);
+    let d = nominal_lqg(&p, 0.05).unwrap();
+    let Some(inf) = d.infinite_norms.as_ref() else {
+        // The proven tail bound was not reached within the limits (the regularised Kalman filter
+        // leaves closed-loop poles very close to 1): then there is no certificate at all, with
+        // the reason, never one from the truncated response.
+        let why = d.diagnosis.clone().unwrap_or_default();
+        eprintln!("nominal LQG not certified: {why}");
+        assert!(d.certificate.is_none());
+        assert!(why.contains("no proven infinite-horizon norm"), "{why}");
+        return;
+    };
+    let cert = d.certificate.as_ref().unwrap();
+    assert_eq!(cert.inputs.phi_xe_l1, inf.phi_xe_tracked.upper);
+    let ctrl = d.state_space.as_ref().unwrap();
+    let long = sightline_lti::closed_loop_responses(&p.system, ctrl, 40 * inf.horizon).unwrap();
+    let sel = Mat::from_fn(2, 4, |i, j| if j == 2 * i { 1.0 } else { 0.0 });
+    let xe: Vec<Mat> = long.phi_xe.iter().map(|f| &sel * f).collect();
+    let trk: Vec<Mat> = long
+        .phi_xw
+        .iter()
+        .map(|f| &sel * f * p.system.h())
+        .collect();
+    let (xe_long, trk_long) = (
+        sightline_sls::norms::l1(&xe),
+        sightline_sls::norms::l1(&trk),
+    );
+    assert!(
+        cert.inputs.phi_xe_l1 >= xe_long,
+        "{} < {xe_long}",
+        cert.inputs.phi_xe_l1
+    );
+    assert!(cert.inputs.phi_xe_l1 - xe_long <= 1e-8 * xe_long.max(1.0));
+    assert!(inf.phi_xw_h_tracked.upper >= trk_long);
+    // The truncated response (T = 50) under-estimates the norm: the old certificate was too
+    // optimistic.
+    let short = d.response.as_ref().unwrap();
+    let xe_t: Vec<Mat> = short.phi_xe.iter().map(|f| &sel * f).collect();
+    assert!(
+        sightline_sls::norms::l1(&xe_t) < xe_long - 1e-6,
+        "the T = 50 truncation is not shorter than the infinite norm"
+    );
 }

@@ -368,6 +368,18 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("data.npz");
         ds.save_npz(&path).unwrap();
+        // Regression (issue 7, item 8): the dataset was written with mode 0600 (tempfile's
+        // default); it must get the mode the umask gives a new file.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let reference = dir.path().join("reference");
+            std::fs::File::create(&reference).unwrap();
+            let mode =
+                |p: &std::path::Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+            assert_eq!(mode(&path), mode(&reference));
+            std::fs::remove_file(&reference).unwrap();
+        }
         // Overwrite in place: still one file, no temporaries left.
         ds.save_npz(&path).unwrap();
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
@@ -406,15 +418,21 @@ mod tests {
         }
     }
 
-    /// Interoperability with numpy itself when python3 + numpy are installed; skipped (with a
-    /// note on stderr) otherwise.
+    /// Interoperability with numpy itself when python3 + numpy are installed; skipped with a
+    /// warning otherwise, and a failure when `SIGHTLINE_REQUIRE_NUMPY` is set (as in CI).
     #[test]
     fn numpy_reads_what_we_write() {
         let probe = std::process::Command::new("python3")
             .args(["-c", "import numpy"])
             .output();
         if !matches!(probe, Ok(ref o) if o.status.success()) {
-            eprintln!("note: python3 with numpy not available; skipping numpy_reads_what_we_write");
+            // CI (.ci/run) installs numpy and sets SIGHTLINE_REQUIRE_NUMPY=1: there a missing
+            // numpy is a failure, not a silent pass.
+            assert!(
+                std::env::var_os("SIGHTLINE_REQUIRE_NUMPY").is_none(),
+                "SIGHTLINE_REQUIRE_NUMPY is set but python3 cannot import numpy"
+            );
+            eprintln!("WARNING: python3 with numpy not available; numpy_reads_what_we_write did NOT run (set SIGHTLINE_REQUIRE_NUMPY=1 to make this a failure)");
             return;
         }
         let ds = PerceptionDataset::render(&small_camera(0.0), &states(), &position_matrix(), 0)

@@ -188,7 +188,7 @@ pub fn save_controller(
     write_atomic(path, text.as_bytes())
 }
 
-/// Read a controller file.
+/// Read a controller file and validate it completely ([`crate::commands::controller_file`]).
 pub fn load_controller(path: &std::path::Path) -> Result<ControllerFile, CliError> {
     let text = std::fs::read_to_string(path).map_err(|source| CliError::Read {
         path: path.display().to_string(),
@@ -202,11 +202,14 @@ pub fn load_controller(path: &std::path::Path) -> Result<ControllerFile, CliErro
         return Err(CliError::Parse {
             path: path.display().to_string(),
             message: format!(
-                "not a sightline-controller v1 file (format '{}', version {})",
+                "not a sightline-controller v1 file (format '{}', version {}); this version reads \
+                 FIR controller files (format_version 1) only: a controller whose closed loop is \
+                 not FIR cannot be certified or audited from its taps",
                 file.format, file.format_version
             ),
         });
     }
+    crate::commands::controller_file::validate(&file)?;
     Ok(file)
 }
 
