@@ -145,18 +145,19 @@ fn audit_reports_uncertified_controllers_and_rejects_bad_input() {
 fn audit_finds_no_violation_for_the_synthetic_robust_designs() {
     use sightline_robust::synthesis::RobustObjective;
     use sightline_sim::controllers::design;
-    use sightline_sim::error_model::{build_error_model, robust_problem};
+    use sightline_sim::error_model::robust_problem;
     use sightline_sim::{ControllerKind, SyntheticConfig};
     let cfg = SyntheticConfig::default();
-    let data = sightline_sim::data::train_perception(&cfg).unwrap();
-    let em = build_error_model(&cfg, &data, &|| {}).unwrap();
+    let exp = sightline_sim::run_experiment(&cfg, false).unwrap();
+    let em = &exp.error_model;
+    let ds = cfg.design_settings();
     for (kind, objective) in [
         (ControllerKind::RobustL1, RobustObjective::L1),
         (ControllerKind::RobustLqg, RobustObjective::H2),
     ] {
-        let d = design(&cfg, &em, kind, em.model.r0).unwrap();
+        let d = design(&ds, em, kind, em.model.r0).unwrap();
         let resp = d.response.expect("the default run's robust designs exist");
-        let problem = robust_problem(&cfg, em.model, &em.task, objective).unwrap();
+        let problem = robust_problem(&ds, em.model, &em.task, objective).unwrap();
         let a = sightline_robust::audit(
             &problem.system,
             &resp,
