@@ -495,7 +495,7 @@ fn base_config_is_valid() {
     std::fs::write(dir.path().join("cfg.toml"), BASE).unwrap();
     let run = sightline(dir.path(), &["synth", "cfg.toml", "--save", "out.json"]);
     assert_eq!(run.code, Some(0), "{}", run.describe());
-    assert_eq!(entries(dir.path()), ["cfg.toml", "out.json"]);
+    assert_eq!(entries(dir.path()), ["cfg.toml", "out.json", "out.npz"]);
 }
 
 #[test]

@@ -415,8 +415,8 @@ fn save_writes_controller_whose_realisation_reproduces_the_response() {
         assert_eq!(run.code, Some(0), "{}", run.describe());
         assert!(run.stdout.contains("status: optimal"), "{}", run.stdout);
         assert!(run.stdout.contains("ctrl.json"), "{}", run.stdout);
-        // Exactly the config and the controller: no temp files left behind by the atomic write.
-        assert_eq!(entries(dir.path()), ["cfg.toml", "ctrl.json"]);
+        // Exactly the config and the controller (JSON + npz): no temp files left by the atomic write.
+        assert_eq!(entries(dir.path()), ["cfg.toml", "ctrl.json", "ctrl.npz"]);
         let text = std::fs::read_to_string(dir.path().join("ctrl.json")).expect("read ctrl.json");
         let file: Value = serde_json::from_str(&text).expect("controller file parses as JSON");
         check_controller_file(
@@ -447,7 +447,7 @@ fn save_with_json_output() {
     assert_eq!(run.code, Some(0), "{}", run.describe());
     let j = parse_json(&run.stdout);
     assert_eq!(j["status"], "optimal");
-    assert_eq!(entries(dir.path()), ["c.json", "cfg.toml"]);
+    assert_eq!(entries(dir.path()), ["c.json", "c.npz", "cfg.toml"]);
     let file: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("c.json")).unwrap()).unwrap();
     assert_eq!(file["format"], "sightline-controller");
