@@ -18,8 +18,9 @@
 //! compared only with the candidate frame's descriptors of the same word (as ORB-SLAM restricts
 //! matching to a vocabulary node), with the ratio test and the Hamming threshold, one match per
 //! database feature. **Pose:** with at least `min_matches` matches, robust PnP
-//! ([`crate::pnp::solve_pnp_ransac`]); accepted at `pnp.min_inliers` inliers. Of the candidates
-//! that give an accepted pose, the one with the most inliers wins.
+//! ([`crate::pnp::solve_pnp_ransac`]); accepted at `pnp.min_inliers` inliers. Candidates are
+//! tried in order of similarity until one gives `accept_inliers` inliers; of those tried, the
+//! one with the most inliers wins.
 
 use nalgebra::Vector3;
 use rand::{RngExt, SeedableRng};
@@ -50,6 +51,9 @@ pub struct VoSettings {
     pub min_matches: usize,
     /// Database frames tried per query, by global-descriptor similarity (default 3).
     pub candidates: usize,
+    /// Stop trying candidates at the first pose with at least this many inliers (default 100,
+    /// twice `pnp.min_inliers`; 0 = always try every candidate and keep the most inliers).
+    pub accept_inliers: usize,
     /// Global descriptor grid `[columns, rows]` (default `[32, 24]`).
     pub thumbnail: [usize; 2],
     /// Words of the matching vocabulary; 1 = brute-force matching (default 16).
@@ -71,6 +75,7 @@ impl Default for VoSettings {
             pnp: PnpSettings::default(),
             min_matches: 15,
             candidates: 3,
+            accept_inliers: 100,
             thumbnail: [32, 24],
             vocabulary_size: 16,
             max_depth: 150.0,
@@ -442,13 +447,18 @@ impl Database {
         let mut best: Option<Localisation> = None;
         let mut last_err = None;
         let cands = self.candidates(thumb);
-        let tried = cands.len();
+        let mut tried = 0;
         for (rank, &frame) in cands.iter().enumerate() {
+            tried = rank + 1;
             match self.try_frame(features, &words, frame, seed.wrapping_add(rank as u64)) {
-                Ok(mut l) => {
-                    l.candidates_tried = tried;
+                Ok(l) => {
+                    let strong = self.settings.accept_inliers > 0
+                        && l.inliers >= self.settings.accept_inliers;
                     if best.as_ref().is_none_or(|b| l.inliers > b.inliers) {
                         best = Some(l);
+                    }
+                    if strong {
+                        break;
                     }
                 }
                 Err(e) if e.is_localisation_failure() => {
@@ -460,6 +470,9 @@ impl Database {
                 }
                 Err(e) => return Err(e),
             }
+        }
+        if let Some(b) = best.as_mut() {
+            b.candidates_tried = tried;
         }
         best.ok_or_else(|| {
             last_err.unwrap_or(VoError::TooFewMatches {

@@ -78,6 +78,7 @@ impl GrayImage {
 
     /// Bilinear resampling to `width x height` (pixel centres aligned, as OpenCV's
     /// `INTER_LINEAR`: source coordinate `(x + 0.5) * sx - 0.5`). Both sizes must be >= 1.
+    #[inline(always)]
     pub fn resize_bilinear(&self, width: usize, height: usize) -> GrayImage {
         let width = width.max(1);
         let height = height.max(1);
@@ -93,22 +94,36 @@ impl GrayImage {
             })
             .collect();
         let mut out = vec![0u8; width * height];
-        let mut row0 = vec![0u32; width];
-        let mut row1 = vec![0u32; width];
+        // Horizontally interpolated source rows, each computed once: a downscale by less than
+        // 2 reads every source row for about two output rows. `rows[k]` holds source row
+        // `tags[k]`.
+        let mut rows = [vec![0u32; width], vec![0u32; width]];
+        let mut tags = [usize::MAX; 2];
+        let sw = self.width;
+        let hrow = |src: &[u8], dst: &mut [u32]| {
+            for (d, &(x0, wx)) in dst.iter_mut().zip(&cols) {
+                let x1 = (x0 + 1).min(sw - 1);
+                *d = src[x0] as u32 * (256 - wx) + src[x1] as u32 * wx;
+            }
+        };
         for y in 0..height {
             let fy = ((y as f32 + 0.5) * sy - 0.5).max(0.0);
             let y0 = (fy.floor() as usize).min(self.height - 1);
             let y1 = (y0 + 1).min(self.height - 1);
             let wy = (((fy - y0 as f32) * 256.0).round() as u32).min(256);
-            let src0 = &self.data[y0 * self.width..(y0 + 1) * self.width];
-            let src1 = &self.data[y1 * self.width..(y1 + 1) * self.width];
-            for (x, &(x0, wx)) in cols.iter().enumerate() {
-                let x1 = (x0 + 1).min(self.width - 1);
-                row0[x] = src0[x0] as u32 * (256 - wx) + src0[x1] as u32 * wx;
-                row1[x] = src1[x0] as u32 * (256 - wx) + src1[x1] as u32 * wx;
+            for want in [y0, y1] {
+                if !tags.contains(&want) {
+                    // Replace the row that is not the other one needed now.
+                    let k = if tags[0] == y0 || tags[0] == y1 { 1 } else { 0 };
+                    hrow(&self.data[want * sw..(want + 1) * sw], &mut rows[k]);
+                    tags[k] = want;
+                }
             }
+            let k0 = if tags[0] == y0 { 0 } else { 1 };
+            let k1 = if tags[k0 ^ 1] == y1 { k0 ^ 1 } else { k0 };
+            let (row0, row1) = (&rows[k0], &rows[k1]);
             let dst = &mut out[y * width..(y + 1) * width];
-            for ((d, &a), &b) in dst.iter_mut().zip(&row0).zip(&row1) {
+            for ((d, &a), &b) in dst.iter_mut().zip(row0).zip(row1) {
                 *d = ((a * (256 - wy) + b * wy + (1 << 15)) >> 16) as u8;
             }
         }
@@ -121,6 +136,7 @@ impl GrayImage {
 
     /// 7x7 Gaussian blur with `sigma = 2` (separable, fixed-point weights summing to 2^8 per
     /// pass, borders replicated): the smoothing ORB applies before comparing BRIEF pairs.
+    #[inline(always)]
     pub fn gaussian_blur_7(&self) -> GrayImage {
         // Weights exp(-k^2 / 8), k = -3..3, scaled so they sum to 256.
         const K: [u32; 7] = GAUSS7;

@@ -191,6 +191,10 @@ impl Features {
 pub struct OrbExtractor {
     settings: OrbSettings,
     pattern: Vec<[i8; 4]>,
+    /// The pattern's points `a_0, b_0, a_1, b_1, ...`: x coordinates.
+    pattern_x: Vec<i32>,
+    /// Their y coordinates.
+    pattern_y: Vec<i32>,
     /// `umax[v]`: half-width of the orientation disc at row offset `v`.
     umax: Vec<i32>,
 }
@@ -229,9 +233,13 @@ impl OrbExtractor {
     /// An extractor for `settings` (validated).
     pub fn new(settings: OrbSettings) -> Result<Self, VoError> {
         settings.validate()?;
+        let pattern = brief_pattern(PATTERN_SEED);
+        let pts = || pattern.iter().flat_map(|p| [(p[0], p[1]), (p[2], p[3])]);
         Ok(Self {
             settings,
-            pattern: brief_pattern(PATTERN_SEED),
+            pattern_x: pts().map(|q| q.0 as i32).collect(),
+            pattern_y: pts().map(|q| q.1 as i32).collect(),
+            pattern,
             umax: disc_bounds(HALF_PATCH),
         })
     }
@@ -247,6 +255,7 @@ impl OrbExtractor {
     }
 
     /// The image pyramid (level 0 is the image itself).
+    #[inline(always)]
     pub fn pyramid(&self, image: &GrayImage) -> Vec<GrayImage> {
         let scales = self.settings.scales();
         let mut levels = Vec::with_capacity(scales.len());
@@ -264,7 +273,32 @@ impl OrbExtractor {
     }
 
     /// Detects keypoints and computes their descriptors.
+    ///
+    /// On x86-64 CPUs with AVX2 the same code is compiled a second time with AVX2 enabled and
+    /// chosen at run time (the pyramid, FAST pass, blur and pattern rotation vectorise twice as
+    /// wide). The result is bit-identical on both paths: the integer code is exact, and the
+    /// floating-point operations are the same (Rust never contracts `a * b + c` into an FMA).
     pub fn extract(&self, image: &GrayImage) -> Result<Features, VoError> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked just above), the only requirement of
+                // the target-feature function; it is otherwise ordinary safe code.
+                return unsafe { self.extract_avx2(image) };
+            }
+        }
+        self.extract_impl(image)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn extract_avx2(&self, image: &GrayImage) -> Result<Features, VoError> {
+        self.extract_impl(image)
+    }
+
+    /// [`OrbExtractor::extract`] without the dispatch (also the reference of the tests).
+    #[inline(always)]
+    pub fn extract_impl(&self, image: &GrayImage) -> Result<Features, VoError> {
         let min = 2 * EDGE_THRESHOLD + 8;
         if image.width() < min || image.height() < min {
             return Err(VoError::ImageTooSmall {
@@ -305,6 +339,7 @@ impl OrbExtractor {
 
     /// FAST-9 corners of one level with the per-cell fallback threshold, scored and 3x3
     /// non-maximum suppressed, inside `[EDGE_THRESHOLD, size - EDGE_THRESHOLD)`.
+    #[inline(always)]
     fn detect_level(&self, img: &GrayImage) -> Vec<Corner> {
         let (w, h) = (img.width(), img.height());
         let (x0, x1) = (EDGE_THRESHOLD, w - EDGE_THRESHOLD);
@@ -379,46 +414,59 @@ impl OrbExtractor {
     }
 
     /// Intensity-centroid orientation at `(x, y)` of `img` (radians).
+    #[inline(always)]
     fn intensity_centroid_angle(&self, img: &GrayImage, x: u16, y: u16) -> f32 {
         let w = img.width() as isize;
         let data = img.as_slice();
         let c = y as isize * w + x as isize;
-        let (mut m01, mut m10) = (0i64, 0i64);
-        for u in -HALF_PATCH..=HALF_PATCH {
-            m10 += u as i64 * data[(c + u as isize) as usize] as i64;
+        // i32 is exact: |m10|, |m01| <= 15 * 255 * 709 < 2^23. Rows as slices (bounds checked
+        // once per row, the inner sums vectorise).
+        let (mut m01, mut m10) = (0i32, 0i32);
+        let h = HALF_PATCH as isize;
+        let mid = &data[(c - h) as usize..=(c + h) as usize];
+        for (u, &p) in (-HALF_PATCH..=HALF_PATCH).zip(mid) {
+            m10 += u * p as i32;
         }
         for v in 1..=HALF_PATCH {
             let d = self.umax[v as usize];
-            let mut vsum = 0i64;
-            for u in -d..=d {
-                let plus = data[(c + (v as isize) * w + u as isize) as usize] as i64;
-                let minus = data[(c - (v as isize) * w + u as isize) as usize] as i64;
-                vsum += plus - minus;
-                m10 += u as i64 * (plus + minus);
+            let (lo_p, lo_m) = (c + v as isize * w - d as isize, c - v as isize * w - d as isize);
+            let n = (2 * d + 1) as usize;
+            let plus = &data[lo_p as usize..lo_p as usize + n];
+            let minus = &data[lo_m as usize..lo_m as usize + n];
+            let mut vsum = 0i32;
+            for ((u, &a), &b) in (-d..=d).zip(plus).zip(minus) {
+                let (a, b) = (a as i32, b as i32);
+                vsum += a - b;
+                m10 += u * (a + b);
             }
-            m01 += v as i64 * vsum;
+            m01 += v * vsum;
         }
         (m01 as f32).atan2(m10 as f32)
     }
 
     /// Steered BRIEF at `(x, y)` of the smoothed level.
+    #[inline(always)]
     fn describe(&self, blurred: &GrayImage, x: u16, y: u16, angle: f32) -> Descriptor {
-        let w = blurred.width() as isize;
+        let w = blurred.width() as i32;
         let data = blurred.as_slice();
-        let c = y as isize * w + x as isize;
+        let c = y as i32 * w + x as i32;
         let (sn, cs) = angle.sin_cos();
-        // Rounding by truncation of a shifted positive value (one instruction; `f32::round` is a
-        // library call on the baseline target). Offsets stay within +-19, so +64 keeps it positive.
-        let off = |px: i8, py: i8| -> isize {
-            let (px, py) = (px as f32, py as f32);
-            let rx = (px * cs - py * sn + 64.5) as isize - 64;
-            let ry = (px * sn + py * cs + 64.5) as isize - 64;
-            c + ry * w + rx
-        };
+        // The 512 rotated offsets in one pass over the pattern's coordinates (structure of
+        // arrays, integer arithmetic: the rotation vectorises). Fixed point with 16 fraction
+        // bits: `round(px cos - py sin)` as `(px C - py S + 2^15) >> 16` with
+        // `C = round(2^16 cos)`; the rotated offset is within 1/2^12 of the exact one, so
+        // it rounds differently only within that distance of a half-pixel.
+        let (cq, sq) = ((cs * 65536.0).round() as i32, (sn * 65536.0).round() as i32);
+        let mut idx = [0i32; 512];
+        for ((o, &px), &py) in idx.iter_mut().zip(&self.pattern_x).zip(&self.pattern_y) {
+            let rx = (px * cq - py * sq + 32768) >> 16;
+            let ry = (px * sq + py * cq + 32768) >> 16;
+            *o = c + ry * w + rx;
+        }
         let mut words = [0u64; 4];
-        for (i, p) in self.pattern.iter().enumerate() {
-            let a = data[off(p[0], p[1]) as usize];
-            let b = data[off(p[2], p[3]) as usize];
+        for (i, ab) in idx.chunks_exact(2).enumerate() {
+            let a = data[ab[0] as usize];
+            let b = data[ab[1] as usize];
             words[i / 64] |= ((a < b) as u64) << (i % 64);
         }
         Descriptor(words)
@@ -436,7 +484,7 @@ struct Corner {
 /// circle's pixels 0, 4, 8, 12 beyond the threshold on the same side, necessary for a 9-arc),
 /// then the full arc test. Written as plain slice arithmetic so the first pass vectorises.
 #[allow(clippy::too_many_arguments)]
-#[inline]
+#[inline(always)]
 fn fast_row(
     data: &[u8],
     w: usize,
@@ -459,19 +507,19 @@ fn fast_row(
     while start < n {
         let end = (start + CHUNK).min(n);
         let mut flags = [0u8; CHUNK];
-        for i in start..end {
-            let c = row[i];
+        // Zipped sub-slices: no bounds checks in the loop, so it vectorises.
+        let lanes = row[start..end]
+            .iter()
+            .zip(&up[start..end])
+            .zip(&down[start..end])
+            .zip(&left[start..end])
+            .zip(&right[start..end]);
+        for (f, ((((&c, &u), &dn), &l), &r)) in flags.iter_mut().zip(lanes) {
             let hi = c.saturating_add(t);
             let lo = c.saturating_sub(t);
-            let b = (up[i] > hi) as u8
-                + (down[i] > hi) as u8
-                + (left[i] > hi) as u8
-                + (right[i] > hi) as u8;
-            let d = (up[i] < lo) as u8
-                + (down[i] < lo) as u8
-                + (left[i] < lo) as u8
-                + (right[i] < lo) as u8;
-            flags[i - start] = ((b >= 2) | (d >= 2)) as u8;
+            let b = (u > hi) as u8 + (dn > hi) as u8 + (l > hi) as u8 + (r > hi) as u8;
+            let d = (u < lo) as u8 + (dn < lo) as u8 + (l < lo) as u8 + (r < lo) as u8;
+            *f = ((b >= 2) | (d >= 2)) as u8;
         }
         for (k, &f) in flags[..end - start].iter().enumerate() {
             if f != 0 {
@@ -489,24 +537,21 @@ fn fast_row(
 /// `Some(score)` if `data[p]` is a FAST-9 corner at threshold `t`. The score is Rosten and
 /// Drummond's `V`: the larger of the summed excesses `sum (v - c - t)` over the brighter circle
 /// pixels and `sum (c - v - t)` over the darker ones (one pass, no bisection), clamped to 255.
-#[inline]
+#[inline(always)]
 fn corner_score(data: &[u8], p: usize, offsets: &[isize; 16], t: u8) -> Option<u8> {
     let c = data[p] as i32;
     let t = t as i32;
+    // Branch-free over the 16 circle pixels (gather, then 16-lane arithmetic).
+    let v: [i32; 16] = std::array::from_fn(|i| data[(p as isize + offsets[i]) as usize] as i32);
     let (mut bm, mut dm) = (0u32, 0u32);
     let (mut sb, mut sd) = (0i32, 0i32);
-    for (i, &o) in offsets.iter().enumerate() {
-        let v = data[(p as isize + o) as usize] as i32;
+    for (i, &v) in v.iter().enumerate() {
         let b = v - c - t;
         let d = c - v - t;
-        if b > 0 {
-            bm |= 1 << i;
-            sb += b;
-        }
-        if d > 0 {
-            dm |= 1 << i;
-            sd += d;
-        }
+        bm |= ((b > 0) as u32) << i;
+        dm |= ((d > 0) as u32) << i;
+        sb += b.max(0);
+        sd += d.max(0);
     }
     let (cb, cd) = (has_arc9(bm), has_arc9(dm));
     if !(cb || cd) {

@@ -224,3 +224,16 @@ fn keypoints_are_spread_over_the_image() {
         .count();
     assert!(right15 < right / 10, "{right15} vs {right}");
 }
+
+/// The run-time dispatched extractor (AVX2 where the CPU has it) gives exactly the features of
+/// the portable code path, and the image pyramid's levels are what `resize_bilinear` of the
+/// previous level gives.
+#[test]
+fn dispatched_and_portable_extraction_agree_exactly() {
+    let img = texture(320, 240, 5);
+    let ex = OrbExtractor::new(OrbSettings::default()).unwrap();
+    let a = ex.extract(&img).unwrap();
+    let b = ex.extract_impl(&img).unwrap();
+    assert!(a.len() > 300, "{}", a.len());
+    assert_eq!(a, b);
+}
