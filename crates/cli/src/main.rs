@@ -44,7 +44,8 @@ enum Experiment {
     /// The dashboard camera world: the vehicle driven around the street scene's loop, frames
     /// rendered from its state, read by a perception map (Figure 3 (b), (c)).
     Dashboard {
-        /// The perception map (overrides `map.kind` of the config): oracle.
+        /// The perception map (overrides `map.kind` of the config): oracle, vo. Without
+        /// `--config`, the run starts from that map's defaults (`--print-config` shows them).
         #[arg(long)]
         map: Option<String>,
         /// Output directory (default: out/dashboard-MAP).
@@ -628,9 +629,16 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                 force,
                 print_config,
             } => {
-                let mut cfg: sightline_sim::dashboard::DashboardConfig = load_experiment(&config)?;
-                if let Some(m) = map {
-                    cfg.map.kind = m.parse()?;
+                // Without a config file, `--map KIND` starts from that map's defaults (the VO
+                // map's camera size and radius candidates); with one, the file decides.
+                let kind: Option<sightline_sim::dashboard::MapKind> =
+                    map.map(|m| m.parse()).transpose()?;
+                let mut cfg: sightline_sim::dashboard::DashboardConfig = match (&config, kind) {
+                    (None, Some(k)) => sightline_sim::dashboard::DashboardConfig::for_map(k),
+                    _ => load_experiment(&config)?,
+                };
+                if let Some(k) = kind {
+                    cfg.map.kind = k;
                 }
                 if let Some(n) = rollouts {
                     cfg.rollouts.count = n;

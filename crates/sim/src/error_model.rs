@@ -92,6 +92,11 @@ pub struct ErrorModelStage {
     pub test_profile: Vec<ProfilePoint>,
     /// Binned maxima over both profiles.
     pub bins: Vec<ProfileBin>,
+    /// Far test points where the map gave no measurement (left out of the profile).
+    pub test_failures: usize,
+    /// Grid samples of the slope estimate where the map gave no measurement (left out), over
+    /// every radius candidate.
+    pub slope_failures: usize,
     /// Wall time (seconds).
     pub seconds: f64,
 }
@@ -115,6 +120,14 @@ pub struct ErrorModelSummary {
     pub radius_auto: bool,
     /// Its candidates.
     pub candidates: Vec<RadiusCandidate>,
+    /// Far test points of the error profile where the map gave no measurement (counted, left
+    /// out of the profile).
+    #[serde(default)]
+    pub test_point_failures: usize,
+    /// Grid samples of the slope estimate where the map gave no measurement (counted, left
+    /// out), over every radius candidate.
+    #[serde(default)]
+    pub slope_sample_failures: usize,
     /// Wall time (seconds).
     pub seconds: f64,
 }
@@ -131,6 +144,8 @@ impl ErrorModelStage {
             task: self.task,
             radius_auto: self.radius_auto,
             candidates: self.candidates.clone(),
+            test_point_failures: self.test_failures,
+            slope_sample_failures: self.slope_failures,
             seconds: self.seconds,
         }
     }
@@ -316,6 +331,7 @@ pub fn build_error_model(
         }
         None => None,
     };
+    let slope_failures = std::sync::atomic::AtomicUsize::new(0);
     let slope_at = |r: f64| -> Result<SlopeEstimate, SimError> {
         if let Some((smp, index)) = &samples_index {
             let mut groups = Vec::with_capacity(slope_points.len());
@@ -334,15 +350,20 @@ pub fn build_error_model(
                 Norm::Inf,
             )?);
         }
-        Ok(estimate_slope(
-            oracle,
-            &centers,
-            r,
-            Norm::Inf,
-            SamplingScheme::Grid {
-                eps: r / em.grid_points_per_axis as f64,
-            },
-        )?)
+        let scheme = SamplingScheme::Grid {
+            eps: r / em.grid_points_per_axis as f64,
+        };
+        match estimate_slope(oracle, &centers, r, Norm::Inf, scheme) {
+            Err(sightline_robust::RobustError::NonFiniteSample { .. }) => {
+                // The map failed somewhere in a ball (no measurement, e.g. a localisation
+                // failure): the same grid, evaluated here, with the failed samples left out
+                // and counted instead of aborting the run.
+                let (est, failed) = slope_without_failures(oracle, &centers, r, em)?;
+                slope_failures.fetch_add(failed, std::sync::atomic::Ordering::Relaxed);
+                Ok(est)
+            }
+            other => Ok(other?),
+        }
     };
     let (radius_auto, radii) = match em.radius {
         Some(r) => (false, vec![r]),
@@ -406,6 +427,7 @@ pub fn build_error_model(
     let hold_errs: Vec<Vec<f64>> = inputs.holdout_errors.iter().map(|e| e.to_vec()).collect();
     let holdout = ErrorDataset::new(&hold_states, &hold_errs, Norm::Inf)?;
     let holdout_profile = safe_set.error_profile(&holdout)?;
+    let mut test_failures = 0;
     let test_profile = if !inputs.test_points.is_empty() {
         let pts = inputs.test_points;
         let mut errs = vec![vec![0.0; 2]; pts.len()];
@@ -413,8 +435,22 @@ pub fn build_error_model(
         errs.par_iter_mut().zip(pts.par_iter()).for_each(|(e, x)| {
             oracle.error(x, e);
         });
-        let test = ErrorDataset::new(pts, &errs, Norm::Inf)?;
-        safe_set.error_profile(&test)?
+        // A point where the map gave no measurement (non-finite error) is counted, not used.
+        let (mut kept_x, mut kept_e) = (Vec::new(), Vec::new());
+        for (x, e) in pts.iter().zip(errs) {
+            if e.iter().all(|v| v.is_finite()) {
+                kept_x.push(x.clone());
+                kept_e.push(e);
+            } else {
+                test_failures += 1;
+            }
+        }
+        if kept_x.is_empty() {
+            Vec::new()
+        } else {
+            let test = ErrorDataset::new(&kept_x, &kept_e, Norm::Inf)?;
+            safe_set.error_profile(&test)?
+        }
     } else {
         Vec::new()
     };
@@ -435,8 +471,62 @@ pub fn build_error_model(
         holdout_profile,
         test_profile,
         bins,
+        test_failures,
+        slope_failures: slope_failures.into_inner(),
         seconds: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// The slope on the grid of [`estimate_slope`] (inf-norm balls, `grid_points_per_axis` points
+/// per axis at cell centres) through `oracle`, leaving out the samples where the map gave no
+/// measurement (non-finite error); a centre without a measurement has no ball. Returns the
+/// estimate and the number of samples (centres included) left out.
+fn slope_without_failures(
+    oracle: &dyn ErrorOracle,
+    centers: &[Vec<f64>],
+    r: f64,
+    em: &ErrorModelSettings,
+) -> Result<(SlopeEstimate, usize), SimError> {
+    use rayon::prelude::*;
+    let m = em.grid_points_per_axis.max(1);
+    let per: Vec<(Option<sightline_robust::LocalSamples>, usize)> = centers
+        .par_iter()
+        .map(|c| {
+            let mut e_d = vec![0.0; 2];
+            oracle.error(c, &mut e_d);
+            if !e_d.iter().all(|v| v.is_finite()) {
+                return (None, 1 + m * m);
+            }
+            let (mut states, mut errors, mut failed) = (Vec::new(), Vec::new(), 0);
+            for i in 0..m {
+                for j in 0..m {
+                    let x = vec![
+                        c[0] - r + (2 * i + 1) as f64 * r / m as f64,
+                        c[1] - r + (2 * j + 1) as f64 * r / m as f64,
+                    ];
+                    let mut e = vec![0.0; 2];
+                    oracle.error(&x, &mut e);
+                    if e.iter().all(|v| v.is_finite()) {
+                        states.push(x);
+                        errors.push(e);
+                    } else {
+                        failed += 1;
+                    }
+                }
+            }
+            let g = sightline_robust::LocalSamples {
+                x_d: c.clone(),
+                e_d,
+                states,
+                errors,
+            };
+            (Some(g), failed)
+        })
+        .collect();
+    let failed = per.iter().map(|p| p.1).sum();
+    let groups: Vec<_> = per.into_iter().filter_map(|p| p.0).collect();
+    let est = sightline_robust::estimate_slope_from_samples(&groups, r, Norm::Inf)?;
+    Ok((est, failed))
 }
 
 /// `count` positions uniform over the box `fov_x x fov_y` (seeded by `seed`; the synthetic

@@ -237,7 +237,10 @@ pub fn markdown(rows: &[BenchRow]) -> String {
 
 /// The resolution of the visual-odometry rollouts of `reproduce dashboard --map vo` (the
 /// authors' follow-up used 400 x 300; the paper's camera is 800 x 600).
-pub const VO_EXPERIMENT_RESOLUTION: (u32, u32) = (400, 300);
+pub const VO_EXPERIMENT_RESOLUTION: (u32, u32) = (
+    sightline_sim::dashboard::vo::VO_WIDTH,
+    sightline_sim::dashboard::vo::VO_HEIGHT,
+);
 
 /// `sightline bench --vo`: database build and one-thread localisation timings.
 pub fn run_vo(queries: usize, json: bool) -> Result<i32, CliError> {

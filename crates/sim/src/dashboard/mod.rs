@@ -28,6 +28,7 @@
 //!   buildings and the frames mean nothing).
 
 pub mod oracle;
+pub mod vo;
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -51,6 +52,7 @@ use crate::progress::Progress;
 use crate::{finish_run, run_stages, write_report, ExperimentSummary, RunOptions};
 
 pub use oracle::{OracleMap, OracleSettings};
+pub use vo::{VoMap, VoMapSettings, VoSummary};
 
 /// Which perception map reads the frames.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -60,16 +62,19 @@ pub enum MapKind {
     /// The true position plus a seeded slope-bounded error ([`oracle`]).
     #[default]
     Oracle,
+    /// Visual odometry against a database of posed frames along the loop ([`vo`]).
+    Vo,
 }
 
 impl MapKind {
     /// Every kind, for messages.
-    pub const ALL: &'static [MapKind] = &[MapKind::Oracle];
+    pub const ALL: &'static [MapKind] = &[MapKind::Oracle, MapKind::Vo];
 
     /// The name used in configs and on the command line.
     pub fn name(self) -> &'static str {
         match self {
             MapKind::Oracle => "oracle",
+            MapKind::Vo => "vo",
         }
     }
 }
@@ -96,6 +101,8 @@ pub struct MapSettings {
     pub kind: MapKind,
     /// The oracle map's settings.
     pub oracle: OracleSettings,
+    /// The visual-odometry map's settings.
+    pub vo: VoMapSettings,
 }
 
 /// The dashboard camera (`sightline_scene::CameraSpec::carla_dashboard` at this size: 90
@@ -310,6 +317,18 @@ fn check_at_least(field: &'static str, v: usize, min: usize) -> Result<(), SimEr
 }
 
 impl DashboardConfig {
+    /// The defaults of a run with map `kind` (`reproduce dashboard --map KIND` without
+    /// `--config`): [`DashboardConfig::default`] with the map's own camera size and radius
+    /// candidates where it needs them ([`vo::apply_defaults`]).
+    pub fn for_map(kind: MapKind) -> Self {
+        let mut c = Self::default();
+        c.map.kind = kind;
+        if kind == MapKind::Vo {
+            vo::apply_defaults(&mut c);
+        }
+        c
+    }
+
     /// Parses a TOML document (unknown keys are errors) and validates it.
     pub fn from_toml_str(text: &str) -> Result<Self, SimError> {
         let cfg: DashboardConfig = toml::from_str(text).map_err(|e| SimError::ConfigParse {
@@ -372,6 +391,10 @@ impl DashboardConfig {
         }
         match self.map.kind {
             MapKind::Oracle => self.map.oracle.validate()?,
+            MapKind::Vo => {
+                self.map.vo.validate()?;
+                vo::check_camera(&self.camera)?;
+            }
         }
         // The shared stages' settings, validated by the synthetic experiment's rules.
         let mut shared = crate::SyntheticConfig::default();
@@ -550,6 +573,18 @@ pub trait DashboardMap: PerceptionMap<Frame> + Sized + Send + Sync + Clone {
 
     /// Builds (fits) the map.
     fn build(ctx: &DashboardContext<'_>) -> Result<MapBuild<Self>, SimError>;
+
+    /// Whether the slope is estimated from the measured training and hold-out samples
+    /// ([`Scenario::slope_samples`]) instead of from a grid of new frames in every ball (a map
+    /// whose hold-out frames are dense around its training data, and whose every frame costs a
+    /// localisation) \[false\].
+    const MEASURED_SLOPE_SAMPLES: bool = false;
+
+    /// Files of the map's own (beyond the common report), written before the manifest.
+    fn write_files(dir: &OutputDir, summary: &Self::Summary) -> Result<Vec<PathBuf>, SimError> {
+        let _ = (dir, summary);
+        Ok(Vec::new())
+    }
 
     /// Stage 1: the map, the training states and errors, the hold-out states and errors.
     fn train(
@@ -809,7 +844,9 @@ impl<M: DashboardMap> Scenario for DashboardScenario<'_, M> {
         &self,
         trained: &Trained<SceneCamera, M, M::Summary>,
     ) -> Option<Vec<(Position, [f64; 2])>> {
-        self.ctx.recording.as_ref()?;
+        if self.ctx.recording.is_none() && !M::MEASURED_SLOPE_SAMPLES {
+            return None;
+        }
         Some(
             trained
                 .training_states
@@ -859,6 +896,7 @@ pub fn reproduce_dashboard(
 ) -> Result<DashboardSummary, SimError> {
     match cfg.map.kind {
         MapKind::Oracle => reproduce_with::<OracleMap>(cfg, out, opts),
+        MapKind::Vo => reproduce_with::<VoMap>(cfg, out, opts),
     }
 }
 
@@ -885,6 +923,7 @@ pub fn reproduce_with<M: DashboardMap>(
     if cfg.output.contact_sheet_frames > 0 {
         files.push(write_contact_sheet(&dir, scenario.context(), &cfg.output)?);
     }
+    files.extend(M::write_files(&dir, &st.trained.details)?);
     let tr = &st.trained;
     let data = DashboardData {
         map: cfg.map.kind,

@@ -1,0 +1,101 @@
+//! `reproduce dashboard --map vo` end to end on a tiny configuration (240 x 180 frames, a
+//! 60-frame database, a few profile frames and short rollouts): the run finishes, its files are
+//! written, and every count agrees with the others.
+
+use sightline_sim::dashboard::{reproduce_with, DashboardConfig, MapKind, VoMap};
+use sightline_sim::RunOptions;
+
+fn tiny() -> DashboardConfig {
+    let mut c = DashboardConfig::for_map(MapKind::Vo);
+    c.camera.width = 240;
+    c.camera.height = 180;
+    c.map.vo.database_frames = 60;
+    c.map.vo.profile_frames_per_pose = 1;
+    c.map.vo.profile_radius = 4.0;
+    c.map.vo.localisation.orb.n_features = 1000;
+    c.error_model.radius = Some(0.75 / c.plant.metres_per_unit);
+    c.error_model.test_points = 12;
+    c.synthesis.horizon = 40;
+    c.rollouts.count = 2;
+    c.rollouts.steps = 30;
+    c.output.contact_sheet_frames = 0;
+    c
+}
+
+#[test]
+fn vo_pipeline_runs_end_to_end_with_consistent_counts() {
+    let cfg = tiny();
+    cfg.validate().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("vo");
+    let opts = RunOptions::default();
+    let s = reproduce_with::<VoMap>(&cfg, &out, &opts).unwrap();
+    let d: sightline_sim::dashboard::VoSummary =
+        serde_json::from_value(s.data.details.clone()).unwrap();
+
+    // Stage 1: every database and profile frame is either localised or counted as a failure.
+    let failed: usize = s.data.failures.values().sum();
+    let profile_failed: usize = d.profile_failures.values().sum();
+    assert_eq!(d.database_frames, 60);
+    assert_eq!(d.profile_frames, 60);
+    assert_eq!(s.data.training_samples, d.training_localised);
+    assert_eq!(
+        failed,
+        (d.database_frames - d.training_localised) + (d.profile_frames - s.data.holdout_samples)
+    );
+    assert_eq!(profile_failed, d.profile_frames - s.data.holdout_samples);
+    let bin_frames: usize = d.bins.iter().map(|b| b.frames).sum();
+    let bin_fails: usize = d.bins.iter().map(|b| b.failures).sum();
+    assert_eq!(bin_frames, d.profile_frames);
+    assert_eq!(bin_fails, profile_failed);
+    // The database's own frames localise (they are in it) to within a few centimetres.
+    assert!(d.training_localised >= 55, "{}", d.training_localised);
+    assert!(
+        s.data.train_max_abs * cfg.plant.metres_per_unit < 0.1,
+        "{}",
+        s.data.train_max_abs
+    );
+    // 4 m from the database the map must fail on some frames: a failure distance is found.
+    assert!(profile_failed > 0);
+    assert!(d.failure_distance_m.is_some() || d.first_failure_distance_m.is_some());
+
+    // The far test points that failed are counted, not fatal.
+    let em = &s.error_model;
+    assert!(em.test_point_failures <= cfg.error_model.test_points);
+
+    // Stage 4: per controller, the failures of the traces add up to the summary's.
+    let csv = std::fs::read_to_string(out.join("vo_profile.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + d.profile_frames);
+    assert_eq!(s.controllers.len(), 4);
+    let mut violations = 0;
+    for c in &s.controllers {
+        assert_eq!(c.rollouts, 2, "{:?}", c.kind);
+        let by_reason: usize = c.failure_reasons.values().sum();
+        assert_eq!(by_reason, c.perception_failures, "{:?}", c.kind);
+        if let Some(ch) = c.certificate_check {
+            violations += ch.violations();
+        }
+    }
+    assert_eq!(violations, s.certificate_violations);
+    for f in [
+        "summary.json",
+        "vo_error_profile.png",
+        "error_profile.png",
+        "manifest.json",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+}
+
+#[test]
+fn vo_rejects_frames_too_small_for_its_pyramid() {
+    let mut c = DashboardConfig::for_map(MapKind::Vo);
+    c.camera.width = 160;
+    c.camera.height = 120;
+    let msg = c.validate().unwrap_err().to_string();
+    assert!(msg.contains("camera.width"), "{msg}");
+    let mut c = DashboardConfig::for_map(MapKind::Vo);
+    c.map.vo.database_frames = 1;
+    let msg = c.validate().unwrap_err().to_string();
+    assert!(msg.contains("map.vo.database_frames"), "{msg}");
+}
