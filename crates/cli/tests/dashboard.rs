@@ -18,7 +18,6 @@ steps = 210
 [error_model]
 radius = 0.3
 grid_points_per_axis = 3
-max_slope_points = 12
 test_points = 30
 [synthesis]
 horizon = 40
@@ -176,4 +175,85 @@ fn bad_config_values_exit_2_before_any_work() {
         .output()
         .unwrap();
     assert_eq!(again.stdout, printed.stdout);
+}
+
+/// Recorded frames end to end: `render --trajectory` writes a folder of posed frames (the format
+/// of a CARLA recording), and `reproduce dashboard --map oracle` with `[data] recorded = DIR`
+/// takes its training data and hold-out frames from that folder (every 5th frame held out) while
+/// the rollouts render the built-in world. The counts come from the folder, not from the
+/// rendering settings; a folder whose images are not the camera's size is refused (exit 2,
+/// nothing written).
+#[test]
+fn recorded_folder_end_to_end() {
+    let tmp = tempfile::tempdir().unwrap();
+    // 60 poses along the reference loop (radius 40 m, centre (0, 40), through the origin heading
+    // +x, counter-clockwise), alternating 0.8 m left/right of the lane centre.
+    let mut csv = String::from("x,y,yaw\n");
+    let count = 60;
+    for k in 0..count {
+        let phi = std::f64::consts::TAU * k as f64 / count as f64;
+        let rad = 40.0 + if k % 2 == 0 { 0.8 } else { -0.8 };
+        let (x, y) = (rad * phi.sin(), 40.0 - rad * phi.cos());
+        csv.push_str(&format!("{x},{y},{}\n", phi.to_degrees()));
+    }
+    let poses = tmp.path().join("poses_in.csv");
+    std::fs::write(&poses, csv).unwrap();
+    let rec = tmp.path().join("recorded");
+    let render = |w: &str, h: &str, out: &Path| {
+        Command::new(bin())
+            .args(["render", "--trajectory"])
+            .arg(&poses)
+            .args(["--width", w, "--height", h, "--out"])
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let o = render("32", "24", &rec);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+
+    let cfg = tmp.path().join("recorded.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "{TINY}[data]\nrecorded = {:?}\nholdout_every = 5\n",
+            rec.display().to_string()
+        ),
+    )
+    .unwrap();
+    let out = tmp.path().join("run");
+    let run = dashboard(&cfg, &out, &[]);
+    assert_eq!(run.status.code(), Some(0), "{}", stderr(&run));
+    let res: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(res["data"]["source"], rec.display().to_string());
+    // Frames 0, 5, 10, ... are hold-out frames: 12 of 60; the other 48 train.
+    assert_eq!(res["data"]["holdout_samples"], 12);
+    assert_eq!(res["data"]["training_samples"], 48);
+    // The error model's safe set is built on those 48 training positions, all sampled.
+    assert_eq!(res["error_model"]["training_points"], 48);
+    assert!(out.join("manifest.json").is_file());
+    // Rollouts render the built-in world: the nominal designs always exist and ran 3 each (the
+    // robust ones only when their program is feasible for this coarse recording).
+    for c in res["controllers"].as_array().unwrap() {
+        if c["kind"] == "nominal_l1" || c["kind"] == "nominal_lqg" {
+            assert_eq!(c["rollouts"], 3, "{c}");
+        }
+    }
+
+    // Images of another size than the camera's: exit 2 naming the problem, nothing written.
+    let big = tmp.path().join("recorded_big");
+    let o = render("40", "30", &big);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let cfg_big = tmp.path().join("big.toml");
+    std::fs::write(
+        &cfg_big,
+        format!("{TINY}[data]\nrecorded = {:?}\n", big.display().to_string()),
+    )
+    .unwrap();
+    let out_big = tmp.path().join("never");
+    let o = dashboard(&cfg_big, &out_big, &[]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("data.recorded"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("40x30"), "{}", stderr(&o));
+    assert!(!out_big.exists(), "output written for a refused recording");
 }

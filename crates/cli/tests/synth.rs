@@ -566,6 +566,20 @@ fn robust_table_runs_the_robust_program() {
         close_rel(gamma_min, gamma_min_ref, 1e-5),
         "gamma_min {gamma_min} vs CVXPY reference {gamma_min_ref}"
     );
+    // The robust objective itself against the reference's gamma search (same program, both
+    // searches polish the best gamma; they agree to 6e-7 relative). 1e-5 relative from either
+    // side: a missing constraint would lower the objective, a wrong one raise it, by far more.
+    let search_ref = robust["gamma_search"]
+        .as_array()
+        .expect("gamma_search list")
+        .iter()
+        .find(|p| p["horizon"] == 200 && p["feedthrough"] == false && p["objective"] == "l1")
+        .expect("T = 200 strictly proper L1 search");
+    let obj_ref = search_ref["best_objective"].as_f64().unwrap();
+    assert!(
+        close_rel(obj, obj_ref, 1e-5),
+        "robust objective {obj} vs CVXPY reference {obj_ref}"
+    );
 }
 
 /// The robust program at T = 20 is infeasible for every gamma (CVXPY reference, `infeasible`

@@ -28,6 +28,15 @@
 //! * **Uniform**: `N` points drawn uniformly from `B_r(x_d)` in the chosen norm, from a ChaCha8
 //!   stream seeded by `(seed, training index)`, so results do not depend on the thread count.
 //!   No cover radius, so no Prop. 3.2 margin applies.
+//! * **Lattice** (infinity norm only) with spacing `h`: one lattice `h Z^n` shared by every
+//!   ball; ball `B_r(x_d)` uses the lattice points inside it, so nearby training points share
+//!   their samples and `e` is evaluated once per lattice point (the union of the balls, not
+//!   their sum: with a thousand overlapping balls along a trajectory, tens of times fewer
+//!   evaluations than the per-ball grid). Cover radius: for `x` in the ball, each coordinate
+//!   `x_j` lies in `[c_j - r, c_j + r]`, whose lattice points are `h` apart and (for `h <= 2r`)
+//!   reach within `h` of either end, so some lattice point of the ball is within `h` of `x` in the
+//!   infinity norm: an `eps`-cover with `eps = h` (the grid scheme's `m = r/eps` points per axis
+//!   correspond to `h = r/m`, four times as many points per ball at the same `eps`).
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -139,6 +148,12 @@ pub enum SamplingScheme {
         /// Cover radius `eps > 0`.
         eps: f64,
     },
+    /// The shared lattice `spacing * Z^n` (infinity norm only; see the module docs): an
+    /// `eps`-cover of every ball with `eps = spacing`.
+    Lattice {
+        /// Lattice spacing `h > 0` (`h <= 2 r`).
+        spacing: f64,
+    },
     /// `samples_per_point` uniform samples per ball.
     Uniform {
         /// Number of samples per training point (`>= 1`).
@@ -158,6 +173,15 @@ pub enum SchemeRecord {
         eps: f64,
         /// Grid points per axis `m`.
         points_per_axis: usize,
+    },
+    /// Shared lattice scheme.
+    Lattice {
+        /// Lattice spacing `h`.
+        spacing: f64,
+        /// Cover radius `eps = h`.
+        eps: f64,
+        /// Distinct lattice points evaluated (over all balls).
+        evaluations: usize,
     },
     /// Uniform random scheme.
     Uniform,
@@ -201,14 +225,14 @@ impl SlopeEstimate {
     /// Errors for non-grid schemes (no cover radius), `lipschitz < 0` or `tau` outside `(0, r]`.
     pub fn corrected(&self, lipschitz: f64, tau: f64) -> Result<f64, RobustError> {
         match self.scheme {
-            SchemeRecord::Grid { eps, .. } => {
+            SchemeRecord::Grid { eps, .. } | SchemeRecord::Lattice { eps, .. } => {
                 margin_corrected_slope(self.max, eps, tau, self.radius, lipschitz)
             }
             _ => Err(RobustError::InvalidParameter {
                 name: "scheme",
                 value: f64::NAN,
                 expected:
-                    "a grid (eps-cover) estimate; uniform or given samples have no cover radius",
+                    "a grid or lattice (eps-cover) estimate; uniform or given samples have no cover radius",
             }),
         }
     }
@@ -527,6 +551,7 @@ pub fn estimate_slope<O: ErrorOracle + ?Sized>(
                 None,
             ))
         }
+        SamplingScheme::Lattice { spacing } => lattice_slope(oracle, centers, r, norm, spacing),
         SamplingScheme::Uniform {
             samples_per_point,
             seed,
@@ -559,6 +584,153 @@ pub fn estimate_slope<O: ErrorOracle + ?Sized>(
             Ok(summarize(accs, r, norm, SchemeRecord::Uniform, Some(seed)))
         }
     }
+}
+
+/// Lattice indices `k` with `|k h - c| <= r` along one axis: `ceil((c - r)/h) ..= floor((c + r)/h)`,
+/// tightened so that every returned point is inside the ball despite rounding.
+fn lattice_range(c: f64, r: f64, h: f64) -> (i64, i64) {
+    let mut lo = ((c - r) / h).ceil() as i64;
+    let mut hi = ((c + r) / h).floor() as i64;
+    while (lo as f64 * h - c).abs() > r {
+        lo += 1;
+    }
+    while hi >= lo && (hi as f64 * h - c).abs() > r {
+        hi -= 1;
+    }
+    (lo, hi)
+}
+
+/// Calls `f` with every lattice multi-index of the box `ranges` (odometer order).
+fn for_each_index(ranges: &[(i64, i64)], mut f: impl FnMut(&[i64])) {
+    if ranges.iter().any(|&(lo, hi)| hi < lo) {
+        return;
+    }
+    let mut idx: Vec<i64> = ranges.iter().map(|r| r.0).collect();
+    loop {
+        f(&idx);
+        let mut j = 0;
+        while j < idx.len() {
+            idx[j] += 1;
+            if idx[j] <= ranges[j].1 {
+                break;
+            }
+            idx[j] = ranges[j].0;
+            j += 1;
+        }
+        if j == idx.len() {
+            return;
+        }
+    }
+}
+
+/// The shared-lattice scheme (see the module docs): the distinct lattice points of all balls
+/// are evaluated once each, in parallel, in a fixed (sorted) order, then each ball reads its
+/// points from that table; identical for any thread count.
+fn lattice_slope<O: ErrorOracle + ?Sized>(
+    oracle: &O,
+    centers: &[Vec<f64>],
+    r: f64,
+    norm: Norm,
+    spacing: f64,
+) -> Result<SlopeEstimate, RobustError> {
+    if norm != Norm::Inf {
+        return Err(RobustError::InvalidParameter {
+            name: "norm",
+            value: f64::NAN,
+            expected: "the infinity norm for the lattice scheme (use the grid scheme otherwise)",
+        });
+    }
+    let h = check_pos("spacing", spacing)?;
+    if h > 2.0 * r {
+        return Err(RobustError::InvalidParameter {
+            name: "spacing",
+            value: h,
+            expected: "a lattice spacing at most twice the radius (h <= 2 r)",
+        });
+    }
+    let n = oracle.state_dim();
+    let p = oracle.error_dim();
+    let ranges: Vec<Vec<(i64, i64)>> = centers
+        .iter()
+        .map(|c| c.iter().map(|&cj| lattice_range(cj, r, h)).collect())
+        .collect();
+    // Per-ball count guard (the union is at most the sum).
+    let mut total: u128 = 0;
+    for rg in &ranges {
+        let per: u128 = rg
+            .iter()
+            .map(|&(lo, hi)| (hi - lo + 1).max(0) as u128)
+            .product();
+        total = total.saturating_add(per);
+    }
+    if total > MAX_GRID_POINTS * 4 {
+        return Err(RobustError::TooManySamples {
+            what: "lattice points over all balls",
+            requested: total,
+            limit: MAX_GRID_POINTS * 4,
+            fix: "increase the lattice spacing or reduce the radius",
+        });
+    }
+    let mut points: Vec<Vec<i64>> = Vec::new();
+    for rg in &ranges {
+        for_each_index(rg, |k| points.push(k.to_vec()));
+    }
+    points.sort_unstable();
+    points.dedup();
+    let values: Vec<Vec<f64>> = points
+        .par_iter()
+        .map(|k| {
+            let x: Vec<f64> = k.iter().map(|&kj| kj as f64 * h).collect();
+            let mut e = vec![0.0; p];
+            oracle.error(&x, &mut e);
+            e
+        })
+        .collect();
+    let accs = centers
+        .par_iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let mut e_d = vec![0.0; p];
+            oracle.error(c, &mut e_d);
+            check_error(&e_d, i)?;
+            let mut acc = Acc::new(norm, r, false);
+            let mut x = vec![0.0; n];
+            let mut bad = None;
+            for_each_index(&ranges[i], |k| {
+                if bad.is_some() {
+                    return;
+                }
+                // Present by construction: every ball's indices were inserted above.
+                let Ok(at) = points.binary_search_by(|q| q.as_slice().cmp(k)) else {
+                    return;
+                };
+                let e = &values[at];
+                if let Err(err) = check_error(e, i) {
+                    bad = Some(err);
+                    return;
+                }
+                for (xj, &kj) in x.iter_mut().zip(k) {
+                    *xj = kj as f64 * h;
+                }
+                acc.add(c, &e_d, &x, e);
+            });
+            match bad {
+                Some(err) => Err(err),
+                None => Ok(acc),
+            }
+        })
+        .collect::<Result<Vec<_>, RobustError>>()?;
+    Ok(summarize(
+        accs,
+        r,
+        norm,
+        SchemeRecord::Lattice {
+            spacing: h,
+            eps: h,
+            evaluations: points.len(),
+        },
+        None,
+    ))
 }
 
 /// Samples around one training point, for users with their own data: the centre `(x_d, e_d)`

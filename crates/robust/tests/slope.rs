@@ -365,3 +365,165 @@ fn validation() {
         Err(RobustError::NonFiniteSample { index: 1, .. })
     ));
 }
+
+/// The shared lattice: for a linear error the slope is attained along a sign vector; with the
+/// centres on the lattice and `r` a multiple of `h`, the ball's corners `x_d + r sign` are lattice
+/// points, so the lattice estimate equals the max absolute row sum (the independent closed form)
+/// to rounding. Off-lattice centres can only underestimate (every sample is a valid slope).
+#[test]
+fn lattice_is_exact_for_linear_errors_on_lattice_centres() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for &n in &[1usize, 2, 3] {
+        let m: Vec<Vec<f64>> = (0..2)
+            .map(|_| (0..n).map(|_| rng.random_range(-2.0..2.0)).collect())
+            .collect();
+        let truth = inf_induced(&m);
+        let oracle = Linear { m };
+        let h = 0.05;
+        let centres: Vec<Vec<f64>> = (0..6)
+            .map(|_| {
+                (0..n)
+                    .map(|_| rng.random_range(-20i64..20) as f64 * h)
+                    .collect()
+            })
+            .collect();
+        let est = estimate_slope(
+            &oracle,
+            &centres,
+            0.2,
+            Norm::Inf,
+            SamplingScheme::Lattice { spacing: h },
+        )
+        .unwrap();
+        assert!(
+            (est.max - truth).abs() <= 1e-9 * truth,
+            "n = {n}: lattice {} vs closed form {truth}",
+            est.max
+        );
+        let off: Vec<Vec<f64>> = centres
+            .iter()
+            .map(|c| c.iter().map(|v| v + 0.0123).collect())
+            .collect();
+        let est = estimate_slope(
+            &oracle,
+            &off,
+            0.2,
+            Norm::Inf,
+            SamplingScheme::Lattice { spacing: h },
+        )
+        .unwrap();
+        assert!(est.max <= truth * (1.0 + 1e-12) && est.max >= 0.5 * truth);
+    }
+}
+
+/// `e(x) = x^2` around `x_d`: the true slope over `B_r(x_d)` is `max_{|t| <= r} |2 x_d + t| =
+/// 2|x_d| + r` (at `t = r sign(x_d)`), `L = 2(|x_d| + r)` on the ball, attained at distance `r`
+/// (`tau = r`). Prop. 3.2 with the lattice's cover radius `eps = h` must bound the truth from
+/// above, while the raw estimate stays below it; the shared lattice evaluates far fewer points
+/// than the per-ball sum when the balls overlap.
+#[test]
+fn lattice_margin_bound_holds_and_samples_are_shared() {
+    let r = 0.3;
+    let h = 0.0371; // deliberately not a divisor of r: corners are not lattice points
+    let centres: Vec<Vec<f64>> = (0..50).map(|i| vec![0.41 + 0.013 * i as f64]).collect();
+    let est = estimate_slope(
+        &Square,
+        &centres,
+        r,
+        Norm::Inf,
+        SamplingScheme::Lattice { spacing: h },
+    )
+    .unwrap();
+    for (c, &s_hat) in centres.iter().zip(&est.per_point) {
+        let truth = 2.0 * c[0].abs() + r;
+        let l = 2.0 * (c[0].abs() + r);
+        let bound = margin_corrected_slope(s_hat, h, r, r, l).unwrap();
+        assert!(
+            s_hat <= truth * (1.0 + 1e-12),
+            "estimate {s_hat} above truth {truth}"
+        );
+        assert!(
+            bound >= truth,
+            "Prop. 3.2 bound {bound} below truth {truth}"
+        );
+    }
+    let corrected = est.corrected(2.0 * (centres[49][0] + r), r).unwrap();
+    assert!(corrected >= 2.0 * centres[49][0] + r);
+    match est.scheme {
+        sightline_robust::SchemeRecord::Lattice {
+            evaluations, eps, ..
+        } => {
+            assert_eq!(eps, h);
+            let per_ball: usize = est.samples_per_point.iter().sum();
+            assert!(
+                evaluations * 5 < per_ball,
+                "shared lattice evaluated {evaluations} points for {per_ball} ball samples"
+            );
+        }
+        other => panic!("scheme recorded as {other:?}"),
+    }
+}
+
+/// The lattice scheme gives bit-identical estimates on 1 and 2 threads, refuses other norms and
+/// spacings above `2 r`, and reports a non-finite error with the training point's index.
+#[test]
+fn lattice_determinism_and_validation() {
+    let oracle = Linear {
+        m: vec![vec![0.3, -1.1], vec![0.7, 0.2]],
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let centres: Vec<Vec<f64>> = (0..300)
+        .map(|_| vec![rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])
+        .collect();
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                estimate_slope(
+                    &oracle,
+                    &centres,
+                    0.25,
+                    Norm::Inf,
+                    SamplingScheme::Lattice { spacing: 0.02 },
+                )
+                .unwrap()
+            })
+    };
+    assert_eq!(run(1), run(2));
+    for (norm, spacing) in [(Norm::Two, 0.02), (Norm::Inf, 0.6), (Norm::Inf, -1.0)] {
+        assert!(estimate_slope(
+            &oracle,
+            &centres,
+            0.25,
+            norm,
+            SamplingScheme::Lattice { spacing }
+        )
+        .is_err());
+    }
+    struct NanAt;
+    impl ErrorOracle for NanAt {
+        fn state_dim(&self) -> usize {
+            1
+        }
+        fn error_dim(&self) -> usize {
+            1
+        }
+        fn error(&self, x: &[f64], e: &mut [f64]) {
+            e[0] = if x[0] > 0.95 { f64::NAN } else { x[0] };
+        }
+    }
+    let err = estimate_slope(
+        &NanAt,
+        &[vec![0.0], vec![0.8]],
+        0.2,
+        Norm::Inf,
+        SamplingScheme::Lattice { spacing: 0.05 },
+    )
+    .unwrap_err();
+    assert!(
+        matches!(err, RobustError::NonFiniteSample { index: 1, .. }),
+        "{err:?}"
+    );
+}

@@ -190,12 +190,24 @@ pub struct ErrorModelSettings {
     pub radius: Option<f64>,
     /// Candidates of the automatic radius rule (default `[0.1, 0.2, 0.3, 0.5, 0.75]`) (world units).
     pub radius_candidates: Vec<f64>,
-    /// Grid points per axis of each ball for the slope estimate \[16\]: a `m x m` cell-centre grid
-    /// is an `eps`-cover with `eps = r/m` (Prop. 3.2).
+    /// Resolution `m` of the slope samples \[16\]: the balls around the training positions are
+    /// sampled on one shared lattice of spacing `h = r/m`, an `eps`-cover of every ball with
+    /// `eps = r/m` (Prop. 3.2; `sightline_robust::SamplingScheme::Lattice`).
     pub grid_points_per_axis: usize,
-    /// Largest number of training positions whose balls are sampled \[200\]; with more, an evenly
-    /// strided subset (every `ceil(N/200)`-th point) is used. `R0` always uses all of them.
-    pub max_slope_points: usize,
+    /// Largest number of training positions whose balls are sampled \[omitted: all of them\].
+    /// With a cap below the number of training positions, an evenly strided subset is sampled
+    /// and **the safe set and `r_ref` are restricted to that subset**, so Lemma 3.1's premise
+    /// (the slope bound around every training point of the safe set) holds for every point the
+    /// certificate uses. `R0` always uses all of them (a larger value, so still sound).
+    pub max_slope_points: Option<usize>,
+    /// A Lipschitz constant `L` of the error function on the balls (Prop. 3.2) \[omitted\]. When
+    /// given, the slope used by the error model is the margin-corrected bound
+    /// `S_hat (1 + eps/tau) + L eps/tau` (`eps = r/m`), so the certificate holds under the
+    /// Lipschitz assumption rather than under the estimate `S_hat`; both are reported.
+    pub lipschitz: Option<f64>,
+    /// `tau` of Prop. 3.2 (the true maximal slope around each training point is attained at
+    /// distance at least `tau`), `0 < tau <= r` \[omitted: `r/2`\]. Used only with `lipschitz`.
+    pub lipschitz_tau: Option<f64>,
     /// Positions drawn uniformly over the field of view as far test points of the error
     /// profile (in addition to the hold-out trajectories) \[2000\].
     pub test_points: usize,
@@ -209,7 +221,9 @@ impl Default for ErrorModelSettings {
             radius: None,
             radius_candidates: vec![0.1, 0.2, 0.3, 0.5, 0.75],
             grid_points_per_axis: 16,
-            max_slope_points: 200,
+            max_slope_points: None,
+            lipschitz: None,
+            lipschitz_tau: None,
             test_points: 2000,
             profile_bin_width: 0.02,
         }
@@ -562,7 +576,28 @@ impl SyntheticConfig {
                 "at most 1000 (10^6 points per ball)",
             ));
         }
-        at_least("error_model.max_slope_points", e.max_slope_points, 1)?;
+        if let Some(k) = e.max_slope_points {
+            at_least("error_model.max_slope_points", k, 1)?;
+        }
+        if let Some(l) = e.lipschitz {
+            if !(l.is_finite() && l >= 0.0) {
+                return Err(invalid(
+                    "error_model.lipschitz",
+                    l,
+                    "a finite Lipschitz constant L >= 0 (or omit it)",
+                ));
+            }
+        }
+        if let Some(tau) = e.lipschitz_tau {
+            positive("error_model.lipschitz_tau", tau)?;
+            if e.lipschitz.is_none() {
+                return Err(invalid(
+                    "error_model.lipschitz_tau",
+                    tau,
+                    "only together with error_model.lipschitz (Prop. 3.2 needs both)",
+                ));
+            }
+        }
         if e.test_points > 10_000_000 {
             return Err(invalid(
                 "error_model.test_points",

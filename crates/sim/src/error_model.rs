@@ -4,9 +4,14 @@
 //! `pos = C x in R^2` and the whole error model lives in position space:
 //!
 //! * training points `x_d` = the training positions, `R0 = max_d ||e_d||_inf` (all of them);
-//! * the slope `S = max_d max_{x in grid(B_r(x_d))} ||e(x) - e(x_d)||_inf / ||x - x_d||_inf`
-//!   (Prop. 3.2) with an `m x m` cell-centre grid per inf-norm ball (an `eps = r/m` cover), over
-//!   at most `max_slope_points` training points (an evenly strided subset when there are more);
+//! * the slope `S = max_d max_{x in L(B_r(x_d))} ||e(x) - e(x_d)||_inf / ||x - x_d||_inf`
+//!   (Prop. 3.2) around **every** training position, with `L` one lattice of spacing `h = r/m`
+//!   shared by all balls (an `eps = r/m` cover of each; nearby balls share their samples, so `e` is
+//!   evaluated once per lattice point of the union of the balls). With `max_slope_points` set
+//!   below the number of training positions, an evenly strided subset is sampled and the safe
+//!   set and `r_ref` are restricted to it (Lemma 3.1 needs the slope bound around every point it
+//!   uses). With `lipschitz = L`, the slope used is Prop. 3.2's margin-corrected
+//!   `S_hat (1 + eps/tau) + L eps/tau`;
 //! * the radius `r`: given, or the automatic rule: among the candidates, the one whose robust
 //!   program has the smallest `gamma_min` (the smallest certifiable error bound, one exact
 //!   linear-fractional solve each, see [`sightline_robust::synthesis`]); if no candidate is
@@ -32,8 +37,8 @@ use sightline_robust::synthesis::{
     ErrorModel, RobustObjective, RobustProblem, SearchSettings, WaypointTask,
 };
 use sightline_robust::{
-    bin_profile, estimate_slope, Certificate, ErrorDataset, ErrorOracle, Norm, ProfileBin,
-    ProfilePoint, SafeSet, SamplingScheme, SlopeEstimate,
+    bin_profile, estimate_slope, margin_corrected_slope, Certificate, ErrorDataset, ErrorOracle,
+    Norm, ProfileBin, ProfilePoint, SafeSet, SamplingScheme, SchemeRecord, SlopeEstimate,
 };
 use sightline_sls::{FirResponse, SolverSettings, SynthesisStatus};
 
@@ -61,8 +66,11 @@ pub struct TaskBounds {
 pub struct RadiusCandidate {
     /// `r`.
     pub radius: f64,
-    /// `S_hat(r)`.
+    /// The slope used at `r`: `S_hat(r)`, or the margin-corrected bound when `lipschitz` is set.
     pub slope: f64,
+    /// `S_hat(r)`, the estimate from the samples.
+    #[serde(default)]
+    pub slope_estimated: f64,
     /// `gamma_min(r)` (`None`: the robust program is infeasible at this radius).
     pub gamma_min: Option<f64>,
     /// Status of the `gamma_min` solve.
@@ -84,8 +92,13 @@ pub struct ErrorModelStage {
     pub candidates: Vec<RadiusCandidate>,
     /// Whether the radius was chosen automatically.
     pub radius_auto: bool,
-    /// Training positions used for the slope (indices into the training set).
+    /// Training points used for the slope (indices into the training set); the safe set and
+    /// `r_ref` use exactly these.
     pub slope_points: Vec<usize>,
+    /// Number of training positions (all enter `R0`).
+    pub training_points: usize,
+    /// `(L, tau)` of Prop. 3.2 when `lipschitz` is set.
+    pub lipschitz: Option<(f64, f64)>,
     /// Error profile of the hold-out positions.
     pub holdout_profile: Vec<ProfilePoint>,
     /// Error profile of the far test points (uniform over the field of view).
@@ -107,8 +120,27 @@ pub struct ErrorModelSummary {
     pub slope_q90: f64,
     /// Grid points per axis per ball.
     pub grid_points_per_axis: usize,
-    /// Training points whose balls were sampled.
+    /// Training points whose balls were sampled (every one of them is in the safe set, and the
+    /// safe set has no others).
     pub slope_points: usize,
+    /// Training positions (all of them enter `R0`).
+    #[serde(default)]
+    pub training_points: usize,
+    /// `S_hat` at the chosen radius (equal to `model.slope` unless `lipschitz` is set).
+    #[serde(default)]
+    pub slope_estimated: f64,
+    /// The Lipschitz constant `L` given for Prop. 3.2 (null: none, `model.slope = S_hat`).
+    #[serde(default)]
+    pub lipschitz: Option<f64>,
+    /// `tau` of Prop. 3.2 used with `lipschitz`.
+    #[serde(default)]
+    pub lipschitz_tau: Option<f64>,
+    /// Cover radius `eps` of the slope samples (null for measured samples without a cover).
+    #[serde(default)]
+    pub cover_radius: Option<f64>,
+    /// Distinct positions at which `e` was evaluated for the slope at the chosen radius.
+    #[serde(default)]
+    pub slope_evaluations: Option<usize>,
     /// `(Delta_ref, r_ref)`.
     pub task: TaskBounds,
     /// Radius rule.
@@ -128,6 +160,18 @@ impl ErrorModelStage {
             slope_q90: self.slope.q90,
             grid_points_per_axis: settings.grid_points_per_axis,
             slope_points: self.slope_points.len(),
+            training_points: self.training_points,
+            slope_estimated: self.slope.max,
+            lipschitz: self.lipschitz.map(|l| l.0),
+            lipschitz_tau: self.lipschitz.map(|l| l.1),
+            cover_radius: match self.slope.scheme {
+                SchemeRecord::Grid { eps, .. } | SchemeRecord::Lattice { eps, .. } => Some(eps),
+                _ => None,
+            },
+            slope_evaluations: match self.slope.scheme {
+                SchemeRecord::Lattice { evaluations, .. } => Some(evaluations),
+                _ => None,
+            },
             task: self.task,
             radius_auto: self.radius_auto,
             candidates: self.candidates.clone(),
@@ -301,13 +345,24 @@ pub fn build_error_model(
         .map(|p| p.to_vec())
         .collect();
     let errs: Vec<Vec<f64>> = inputs.training_errors.iter().map(|e| e.to_vec()).collect();
-    let dataset = ErrorDataset::new(&states, &errs, Norm::Inf)?;
-    let r0 = dataset.r0();
-    let task = task_bounds(inputs.reference, inputs.rollouts, &dataset)?;
+    let all = ErrorDataset::new(&states, &errs, Norm::Inf)?;
+    // R0 over every training point (at least the subset's: sound either way).
+    let r0 = all.r0();
     let n = states.len();
-    let stride = n.div_ceil(em.max_slope_points).max(1);
+    let stride = match em.max_slope_points {
+        Some(k) => n.div_ceil(k).max(1),
+        None => 1,
+    };
     let slope_points: Vec<usize> = (0..n).step_by(stride).collect();
     let centers: Vec<Vec<f64>> = slope_points.iter().map(|&i| states[i].clone()).collect();
+    // The safe set and r_ref use exactly the points whose balls are sampled (Lemma 3.1).
+    let dataset = if stride == 1 {
+        all
+    } else {
+        let sub_errs: Vec<Vec<f64>> = slope_points.iter().map(|&i| errs[i].clone()).collect();
+        ErrorDataset::new(&centers, &sub_errs, Norm::Inf)?
+    };
+    let task = task_bounds(inputs.reference, inputs.rollouts, &dataset)?;
     let samples_index = match inputs.slope_samples {
         Some(smp) => {
             let pts: Vec<Vec<f64>> = smp.iter().map(|(p, _)| p.to_vec()).collect();
@@ -339,10 +394,36 @@ pub fn build_error_model(
             &centers,
             r,
             Norm::Inf,
-            SamplingScheme::Grid {
-                eps: r / em.grid_points_per_axis as f64,
+            SamplingScheme::Lattice {
+                spacing: r / em.grid_points_per_axis as f64,
             },
         )?)
+    };
+    // The slope the model uses at radius r: S_hat, or Prop. 3.2's bound under `lipschitz`.
+    let slope_used = |s: &SlopeEstimate, r: f64| -> Result<f64, SimError> {
+        let Some(l) = em.lipschitz else {
+            return Ok(s.max);
+        };
+        let tau = em.lipschitz_tau.unwrap_or(r / 2.0);
+        let eps = match s.scheme {
+            SchemeRecord::Grid { eps, .. } | SchemeRecord::Lattice { eps, .. } => eps,
+            _ => {
+                return Err(crate::error::invalid(
+                    "error_model.lipschitz",
+                    l,
+                    "omit it for this map: its slope comes from measured samples, which have \
+                     no cover radius for Prop. 3.2's margin",
+                ))
+            }
+        };
+        if tau > r {
+            return Err(crate::error::invalid(
+                "error_model.lipschitz_tau",
+                tau,
+                format!("at most the radius r = {r} (0 < tau <= r)"),
+            ));
+        }
+        Ok(margin_corrected_slope(s.max, eps, tau, r, l)?)
     };
     let (radius_auto, radii) = match em.radius {
         Some(r) => (false, vec![r]),
@@ -353,7 +434,7 @@ pub fn build_error_model(
     for &r in &radii {
         let s = slope_at(r)?;
         let model = ErrorModel {
-            slope: s.max,
+            slope: slope_used(&s, r)?,
             r0,
             radius: r,
         };
@@ -364,7 +445,8 @@ pub fn build_error_model(
         };
         candidates.push(RadiusCandidate {
             radius: r,
-            slope: s.max,
+            slope: model.slope,
+            slope_estimated: s.max,
             gamma_min: gm,
             status,
         });
@@ -391,10 +473,13 @@ pub fn build_error_model(
     };
     let slope = estimates.swap_remove(chosen);
     let model = ErrorModel {
-        slope: slope.max,
+        slope: candidates[chosen].slope,
         r0,
         radius: radii[chosen],
     };
+    let lipschitz = em
+        .lipschitz
+        .map(|l| (l, em.lipschitz_tau.unwrap_or(model.radius / 2.0)));
     let safe_set = SafeSet::new(dataset, model.slope, model.radius)?;
 
     // Error profile: hold-out positions (near the training data) and uniform far test points.
@@ -432,6 +517,8 @@ pub fn build_error_model(
         candidates,
         radius_auto,
         slope_points,
+        training_points: n,
+        lipschitz,
         holdout_profile,
         test_profile,
         bins,

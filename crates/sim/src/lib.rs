@@ -288,7 +288,7 @@ pub fn reproduce_synthetic(
     let scenario = SyntheticScenario::new(cfg)?;
     let st = run_stages(&scenario, opts.progress)?;
     let t_report = Instant::now();
-    let mut files = write_report(&dir, cfg.training.dt, &st)?;
+    let mut files = write_report(&dir, cfg.training.dt, &st, "world units")?;
     let details = &st.trained.details;
     if cfg.output.save_map {
         let p = dir.join("perception_map.json");

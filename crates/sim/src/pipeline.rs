@@ -522,17 +522,20 @@ pub fn run_stages<S: Scenario>(scenario: &S, progress: bool) -> Result<StagesOf<
 
 /// The common outputs of a run: the error profile and tracking figures (PNG + SVG) with their
 /// CSV data, per-rollout CSV files, and the summary table (`summary.md`, `summary.json`).
+/// `units` names the position unit on the figures' axes.
 pub fn write_report<C, M, D>(
     dir: &sightline_report::OutputDir,
     dt: f64,
     stages: &Stages<C, M, D>,
+    units: &str,
 ) -> Result<Vec<std::path::PathBuf>, SimError> {
     let mut files = Vec::new();
     files.extend(crate::report::write_error_profile(
         dir,
         &stages.error_model,
+        units,
     )?);
-    files.extend(crate::report::write_tracking(dir, dt, &stages.runs)?);
+    files.extend(crate::report::write_tracking(dir, dt, &stages.runs, units)?);
     files.extend(crate::report::write_summary_table(
         dir,
         &stages.controllers,

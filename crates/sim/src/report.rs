@@ -13,16 +13,19 @@ use crate::error_model::ErrorModelStage;
 use crate::rollout::RolloutTrace;
 use crate::summary::ControllerSummary;
 
-const DIST_LABEL: &str = "distance to nearest training point ||x - x_d||_inf (world units)";
-const ERR_LABEL: &str = "perception error ||p(z) - Cx||_inf (world units)";
-
 /// Figure 3 (top): perception error against distance to the nearest training point, with the
 /// binned maximum and the Lemma 3.1 bound `R0 + S d` on `[0, r]`. Writes
 /// `error_profile.{png,svg}`, `error_profile_points.csv` and `error_profile_bins.csv`.
+///
+/// `units` names the unit of positions on the axes (`"world units"` for the synthetic camera,
+/// `"state units, 1 = 40 m"` for the dashboard world).
 pub fn write_error_profile(
     out: &OutputDir,
     em: &ErrorModelStage,
+    units: &str,
 ) -> Result<Vec<PathBuf>, SimError> {
+    let dist_label = format!("distance to nearest training point ||x - x_d||_inf ({units})");
+    let err_label = format!("perception error ||p(z) - Cx||_inf ({units})");
     let mut files = Vec::new();
     let split = |pts: &[sightline_robust::ProfilePoint]| {
         (
@@ -69,8 +72,8 @@ pub fn write_error_profile(
     let f = scatter_plot(
         out.join("error_profile"),
         &title,
-        DIST_LABEL,
-        ERR_LABEL,
+        &dist_label,
+        &err_label,
         &scatter,
         &lines,
     )?;
@@ -131,7 +134,9 @@ pub fn write_tracking(
     out: &OutputDir,
     dt: f64,
     runs: &[(ControllerKind, Vec<RolloutTrace>)],
+    units: &str,
 ) -> Result<Vec<PathBuf>, SimError> {
+    let track_label = format!("tracking error ||C xi_k - r_k||_inf ({units})");
     let mut files = Vec::new();
     let mut bands = Vec::new();
     for (kind, traces) in runs {
@@ -155,7 +160,7 @@ pub fn write_tracking(
             out.join("tracking_error"),
             "Tracking from pixels: median and quartiles over rollouts",
             "time (s)",
-            "tracking error ||C xi_k - r_k||_inf (world units)",
+            &track_label,
             &bands,
             None,
             positive,
@@ -222,7 +227,9 @@ fn opt(v: Option<f64>) -> Cell {
     }
 }
 
-/// The summary table (Markdown and JSON): `summary.md`, `summary.json`.
+/// The summary table (Markdown and JSON): `summary.md`, `summary.json`. The column names are
+/// the same for every experiment (scripts key on them): "world units" are the state's position
+/// units (for the dashboard world, 1 state unit = `plant.metres_per_unit` metres).
 pub fn write_summary_table(
     out: &OutputDir,
     rows: &[ControllerSummary],

@@ -13,7 +13,6 @@ fn tiny() -> DashboardConfig {
     c.training.steps = 210;
     c.error_model.radius = Some(0.3);
     c.error_model.grid_points_per_axis = 3;
-    c.error_model.max_slope_points = 12;
     c.error_model.test_points = 30;
     c.synthesis.horizon = 40;
     c.rollouts.count = 4;

@@ -19,7 +19,6 @@ fn small() -> SyntheticConfig {
     c.training.steps = 500;
     c.error_model.radius = Some(0.3);
     c.error_model.grid_points_per_axis = 8;
-    c.error_model.max_slope_points = 60;
     c.error_model.test_points = 100;
     c.synthesis.horizon = 60;
     c.rollouts.count = 16;
@@ -318,4 +317,55 @@ fn leaving_the_field_of_view_is_recorded_not_fatal() {
         assert_eq!(t.stopped_at, stop.then_some(k));
         assert!(t.left_safe_set());
     }
+}
+
+/// Issue 7, item 7: the slope is estimated around every training point the safe set uses.
+/// Default: every training position is sampled and is in the safe set. With a cap, the safe set
+/// (and so `r_ref`) holds exactly the sampled points, while `R0` still uses all of them. With a
+/// Lipschitz constant, the model's slope is Prop. 3.2's bound, recomputed here from its formula
+/// with `eps = r/m` and the default `tau = r/2`.
+#[test]
+fn the_safe_set_uses_exactly_the_points_whose_slope_was_estimated() {
+    let mut cfg = small();
+    cfg.rollouts.count = 2;
+    cfg.rollouts.steps = 10;
+    let full = run_experiment(&cfg, false).unwrap();
+    let em = &full.error_model;
+    let n = full.perception.training_positions().len();
+    assert_eq!(em.slope_points.len(), n);
+    assert_eq!(em.safe_set.data().len(), n);
+    assert_eq!(em.slope.per_point.len(), n);
+    assert_eq!(full.summary.error_model.training_points, n);
+
+    cfg.error_model.max_slope_points = Some(25);
+    let capped = run_experiment(&cfg, false).unwrap();
+    let ec = &capped.error_model;
+    assert!(ec.slope_points.len() <= 25 && ec.slope_points.len() >= 20);
+    assert_eq!(ec.safe_set.data().len(), ec.slope_points.len());
+    let positions = capped.perception.training_positions();
+    for (k, &i) in ec.slope_points.iter().enumerate() {
+        assert_eq!(ec.safe_set.data().state(k), &positions[i][..]);
+    }
+    // R0 from all points, r_ref from the subset (a subset is never closer to the reference).
+    assert_eq!(ec.model.r0, em.model.r0);
+    assert!(ec.task.r_ref >= em.task.r_ref);
+
+    cfg.error_model.max_slope_points = None;
+    cfg.error_model.lipschitz = Some(2.0);
+    let lip = run_experiment(&cfg, false).unwrap();
+    let el = &lip.error_model;
+    let r = el.model.radius;
+    let eps = r / cfg.error_model.grid_points_per_axis as f64;
+    let tau = r / 2.0;
+    let expected = el.slope.max * (1.0 + eps / tau) + 2.0 * eps / tau;
+    assert!((el.model.slope - expected).abs() <= 1e-12 * expected);
+    assert_eq!(
+        el.slope.max, em.slope.max,
+        "the estimate itself does not change"
+    );
+    let s = &lip.summary.error_model;
+    assert_eq!(s.lipschitz, Some(2.0));
+    assert_eq!(s.lipschitz_tau, Some(tau));
+    assert_eq!(s.slope_estimated, el.slope.max);
+    assert_eq!(s.cover_radius, Some(eps));
 }

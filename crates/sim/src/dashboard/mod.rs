@@ -267,10 +267,11 @@ impl Default for DashboardConfig {
             data: DataSource::default(),
             map: MapSettings::default(),
             error_model: ErrorModelSettings {
-                // A rendered frame per slope sample: 8 x 8 per ball, 40 balls (2,560 frames per
-                // radius).
-                grid_points_per_axis: 8,
-                max_slope_points: 40,
+                // A rendered frame per slope sample: one lattice of spacing r/4 shared by the balls
+                // around every training position (8 x 8 lattice points per ball, eps = r/4; about
+                // 2,500 frames at r = 0.1 and 300 at r = 0.75 for the default training data).
+                grid_points_per_axis: 4,
+                max_slope_points: None,
                 test_points: 500,
                 ..ErrorModelSettings::default()
             },
@@ -742,7 +743,24 @@ impl<'a, M: DashboardMap> DashboardScenario<'a, M> {
             band: cfg.camera.view_band / cfg.plant.metres_per_unit,
         };
         let recording = match &cfg.data.recorded {
-            Some(p) => Some(Recording::open(p)?),
+            Some(p) => {
+                let rec = Recording::open(p)?;
+                // The map learns from the recorded frames and runs on the rollouts' rendered
+                // frames: both must be the same image size.
+                let (rw, rh) = (rec.camera().width, rec.camera().height);
+                if (rw, rh) != (cfg.camera.width, cfg.camera.height) {
+                    return Err(invalid(
+                        "data.recorded",
+                        p.display(),
+                        format!(
+                            "frames of the camera's size {}x{} (the recording's are {rw}x{rh}: \
+                             set [camera] width = {rw}, height = {rh})",
+                            cfg.camera.width, cfg.camera.height
+                        ),
+                    ));
+                }
+                Some(rec)
+            }
             None => None,
         };
         Ok(Self {
@@ -877,11 +895,13 @@ pub fn reproduce_with<M: DashboardMap>(
     cfg.validate()?;
     let started = SystemTime::now();
     let t0 = Instant::now();
-    let dir = OutputDir::create(out, opts.force)?;
+    // The scenario (town, recording) is checked before anything is written.
     let scenario = DashboardScenario::<M>::new(cfg)?;
+    let dir = OutputDir::create(out, opts.force)?;
     let st = run_stages(&scenario, opts.progress)?;
     let t_report = Instant::now();
-    let mut files = write_report(&dir, cfg.training.dt, &st)?;
+    let units = format!("state units, 1 = {} m", cfg.plant.metres_per_unit);
+    let mut files = write_report(&dir, cfg.training.dt, &st, &units)?;
     if cfg.output.contact_sheet_frames > 0 {
         files.push(write_contact_sheet(&dir, scenario.context(), &cfg.output)?);
     }
