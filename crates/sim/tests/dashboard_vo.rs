@@ -3,7 +3,7 @@
 //! written, and every count agrees with the others.
 
 use sightline_sim::dashboard::{reproduce_with, DashboardConfig, MapKind, VoMap};
-use sightline_sim::RunOptions;
+use sightline_sim::{ControllerKind, RunOptions};
 
 fn tiny() -> DashboardConfig {
     let mut c = DashboardConfig::for_map(MapKind::Vo);
@@ -69,7 +69,16 @@ fn vo_pipeline_runs_end_to_end_with_consistent_counts() {
     assert_eq!(s.controllers.len(), 4);
     let mut violations = 0;
     for c in &s.controllers {
-        assert_eq!(c.rollouts, 2, "{:?}", c.kind);
+        // Every design that produced a controller is rolled out (the robust programs may be
+        // infeasible for this map: then there is nothing to roll out).
+        let designed = s
+            .designs
+            .iter()
+            .any(|d| d.kind == c.kind && d.status.has_solution());
+        assert_eq!(c.rollouts, if designed { 2 } else { 0 }, "{:?}", c.kind);
+        if matches!(c.kind, ControllerKind::NominalL1 | ControllerKind::NominalLqg) {
+            assert_eq!(c.rollouts, 2, "{:?}", c.kind);
+        }
         let by_reason: usize = c.failure_reasons.values().sum();
         assert_eq!(by_reason, c.perception_failures, "{:?}", c.kind);
         if let Some(ch) = c.certificate_check {

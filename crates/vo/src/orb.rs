@@ -429,7 +429,10 @@ impl OrbExtractor {
         }
         for v in 1..=HALF_PATCH {
             let d = self.umax[v as usize];
-            let (lo_p, lo_m) = (c + v as isize * w - d as isize, c - v as isize * w - d as isize);
+            let (lo_p, lo_m) = (
+                c + v as isize * w - d as isize,
+                c - v as isize * w - d as isize,
+            );
             let n = (2 * d + 1) as usize;
             let plus = &data[lo_p as usize..lo_p as usize + n];
             let minus = &data[lo_m as usize..lo_m as usize + n];

@@ -34,7 +34,8 @@ use sightline_vo::{Database, GrayImage, Intrinsics, PosedFrame, VoError, VoSetti
 use super::{DashboardContext, DashboardMap, MapBuild, SceneCamera};
 use crate::error::{invalid, SimError};
 use crate::pipeline::{
-    measure_errors, Camera, FailureCounts, Measurement, PerceptionFailure, PerceptionMap, State, Trained,
+    measure_errors, Camera, FailureCounts, Measurement, PerceptionFailure, PerceptionMap, State,
+    Trained,
 };
 use crate::progress::Progress;
 use crate::vo::{camera_pose, image_seed, vehicle_pose};
@@ -371,11 +372,7 @@ impl VoMap {
                 let side: bool = rng.random();
                 let sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
                 let other: f64 = rng.random_range(-1.0..=1.0);
-                let (dx, dy) = if side {
-                    (sign, other)
-                } else {
-                    (other, sign)
-                };
+                let (dx, dy) = if side { (sign, other) } else { (other, sign) };
                 out.push([base[0] + d * dx, base[1], base[2] + d * dy, base[3]]);
             }
         }
@@ -422,7 +419,10 @@ impl DashboardMap for VoMap {
         summary.training_localised = ts.len();
         let db_pos: Vec<[f64; 2]> = db_states.iter().map(|x| [x[0], x[2]]).collect();
         let prof = VoMap::profile_states(ctx, &s);
-        let bar = pg.bar(prof.len() as u64, "error profile frames (render + localise)");
+        let bar = pg.bar(
+            prof.len() as u64,
+            "error profile frames (render + localise)",
+        );
         let results: Vec<Result<Measurement, SimError>> = prof
             .par_iter()
             .map_init(
