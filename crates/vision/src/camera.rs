@@ -97,7 +97,58 @@ pub struct CameraConfig {
     /// Peak brightness of the blob. Default 1.
     pub intensity: f64,
     /// Standard deviation of the i.i.d. additive Gaussian pixel noise. Default 0 (noiseless).
+    /// Absolute, or relative to the noiseless image's maximum (see [`CameraConfig::noise_scale`]).
     pub pixel_noise_std: f64,
+    /// Where the pixels sample the field of view. Default [`PixelGrid::CellCentres`].
+    #[serde(default)]
+    pub pixel_grid: PixelGrid,
+    /// What `pixel_noise_std` is relative to. Default [`NoiseScale::Absolute`].
+    #[serde(default)]
+    pub noise_scale: NoiseScale,
+    /// Per-image intensity normalisation after the noise. Default [`Normalization::None`].
+    #[serde(default)]
+    pub normalization: Normalization,
+}
+
+/// Where pixel `(i, j)` samples the field of view `[x_min, x_max] x [y_min, y_max]`
+/// (`dx = (x_max - x_min) / width`, `dy = (y_max - y_min) / height`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PixelGrid {
+    /// Cell centres: `u_j = x_min + (j + 1/2) dx`, `v_i = y_max - (i + 1/2) dy` \[default\].
+    #[default]
+    CellCentres,
+    /// Lower cell edges: the sample points are `x_min + j dx` and `y_min + k dy`
+    /// (`j, k = 0 .. n-1`), the half-open field `[min, max)`. With the field `[-0.5, 0.5)` this
+    /// is the grid `mgrid[:n, :n] / n - 0.5` of the first version of the paper's public code.
+    /// Rows still run top to bottom (`v_i = y_max - (i + 1) dy`); a code that puts `y` down the
+    /// rows stores the same pixels in the opposite row order, a permutation of the pixels that a
+    /// linear map fitted by ridge regression (an isotropic penalty) does not see.
+    LowerEdges,
+}
+
+/// What `pixel_noise_std` is relative to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NoiseScale {
+    /// `n(i, j) ~ N(0, pixel_noise_std^2)` \[default\].
+    #[default]
+    Absolute,
+    /// `n(i, j) ~ N(0, (pixel_noise_std * max_ij I(i, j))^2)`, the maximum of the noiseless image
+    /// (so `0.01` is "1 % noise" whatever the intensity; the paper's first public code).
+    RelativeToMax,
+}
+
+/// Per-image normalisation, applied after the noise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Normalization {
+    /// None \[default\].
+    #[default]
+    None,
+    /// Min-max scaling of each image to `[0, 1]`: `(z - min z) / (max z - min z)` when
+    /// `max z > min z` (else unchanged). Not separable: images are always rendered in full.
+    MinMax,
 }
 
 impl Default for CameraConfig {
@@ -109,6 +160,9 @@ impl Default for CameraConfig {
             sigma: 0.2,
             intensity: 1.0,
             pixel_noise_std: 0.0,
+            pixel_grid: PixelGrid::CellCentres,
+            noise_scale: NoiseScale::Absolute,
+            normalization: Normalization::None,
         }
     }
 }
@@ -193,19 +247,24 @@ impl BlurryCircleCamera {
         let [y0, y1] = config.fov.y;
         let dx = (x1 - x0) / config.width as f64;
         let dy = (y1 - y0) / config.height as f64;
+        // Offsets of the first column / row sample from the field's edge, in cells.
+        let (cx, cy) = match config.pixel_grid {
+            PixelGrid::CellCentres => (0.5, 0.5),
+            PixelGrid::LowerEdges => (0.0, 1.0),
+        };
         let u = (0..config.width)
-            .map(|j| x0 + (j as f64 + 0.5) * dx)
+            .map(|j| x0 + (j as f64 + cx) * dx)
             .collect();
         let v = (0..config.height)
-            .map(|i| y1 - (i as f64 + 0.5) * dy)
+            .map(|i| y1 - (i as f64 + cy) * dy)
             .collect();
         let inv_two_sigma_sq = 1.0 / (2.0 * config.sigma * config.sigma);
         Ok(Self {
             config,
             u,
             v,
-            col_grid: (x0 + 0.5 * dx, dx),
-            row_grid: (y1 - 0.5 * dy, -dy),
+            col_grid: (x0 + cx * dx, dx),
+            row_grid: (y1 - cy * dy, -dy),
             inv_two_sigma_sq,
         })
     }
@@ -213,6 +272,12 @@ impl BlurryCircleCamera {
     /// The validated settings.
     pub fn config(&self) -> &CameraConfig {
         &self.config
+    }
+
+    /// Whether a rendered image is exactly `g_y g_x^T` ([`BlurryCircleCamera::separable_factors`]):
+    /// no pixel noise and no normalisation.
+    pub fn is_separable(&self) -> bool {
+        self.config.pixel_noise_std == 0.0 && self.config.normalization == Normalization::None
     }
 
     /// Column centres `u_j`, `j = 0 .. width` (increasing, world x).
@@ -324,7 +389,24 @@ impl Camera for BlurryCircleCamera {
         }
         if let Some(rng) = noise_rng {
             if std > 0.0 {
-                add_gaussian_noise(rng, std, out);
+                let scale = match self.config.noise_scale {
+                    NoiseScale::Absolute => 1.0,
+                    NoiseScale::RelativeToMax => {
+                        out.iter().copied().fold(0.0f32, f32::max) as f64
+                    }
+                };
+                add_gaussian_noise(rng, std * scale, out);
+            }
+        }
+        if self.config.normalization == Normalization::MinMax {
+            let (lo, hi) = out
+                .iter()
+                .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
+                    (a.min(v), b.max(v))
+                });
+            if hi > lo {
+                let inv = 1.0 / (hi - lo);
+                out.iter_mut().for_each(|v| *v = (*v - lo) * inv);
             }
         }
         Ok(())
@@ -423,6 +505,7 @@ mod tests {
                 sigma: 0.35,
                 intensity: 0.8,
                 pixel_noise_std: 0.0,
+                ..CameraConfig::default()
             },
         ];
         for config in configs {
@@ -669,6 +752,73 @@ mod tests {
         let mut out = vec![0.0f32; cam.image_len()];
         assert!(cam.render(&[0.0], None, &mut out).is_err());
         assert!(cam.render(&[f64::NAN, 0.0], None, &mut out).is_err());
+    }
+
+    #[test]
+    fn lower_edge_grid_min_max_and_relative_noise() {
+        // The grid `mgrid[:n, :n] / n - 0.5`: samples -0.5 + k / n, k = 0 .. n-1, on both axes.
+        let n = 8;
+        let cam = camera(CameraConfig {
+            width: n,
+            height: n,
+            fov: FieldOfView {
+                x: [-0.5, 0.5],
+                y: [-0.5, 0.5],
+            },
+            sigma: 0.06,
+            pixel_grid: PixelGrid::LowerEdges,
+            normalization: Normalization::MinMax,
+            ..CameraConfig::default()
+        });
+        let want: Vec<f64> = (0..n).map(|k| k as f64 / n as f64 - 0.5).collect();
+        for (a, b) in cam.column_centres().iter().zip(&want) {
+            assert!((a - b).abs() < 1e-15, "{a} vs {b}");
+        }
+        let mut rows: Vec<f64> = cam.row_centres().to_vec();
+        rows.reverse();
+        for (a, b) in rows.iter().zip(&want) {
+            assert!((a - b).abs() < 1e-15, "{a} vs {b}");
+        }
+        assert!(!cam.is_separable());
+        // Min-max scaling: the direct formula, then (z - min) / (max - min).
+        let pos = [0.13, -0.21];
+        let mut out = vec![0.0f32; n * n];
+        cam.render(&pos, None, &mut out).unwrap();
+        let direct: Vec<f64> = (0..n * n)
+            .map(|k| {
+                let (i, j) = (k / n, k % n);
+                let (u, v) = (cam.column_centres()[j], cam.row_centres()[i]);
+                (-((u - pos[0]).powi(2) + (v - pos[1]).powi(2)) / (2.0 * 0.06 * 0.06)).exp()
+            })
+            .collect();
+        let lo = direct.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = direct.iter().copied().fold(0.0, f64::max);
+        for (o, d) in out.iter().zip(&direct) {
+            assert!((*o as f64 - (d - lo) / (hi - lo)).abs() < 1e-5);
+        }
+        // Noise relative to the maximum: with intensity 100 the noise std is 100 * 0.05.
+        let bright = |scale| {
+            camera(CameraConfig {
+                width: 64,
+                height: 64,
+                intensity: 100.0,
+                pixel_noise_std: 0.05,
+                noise_scale: scale,
+                ..CameraConfig::default()
+            })
+        };
+        // Far from the blob the pixels are pure noise: their std estimates the noise scale.
+        let far_std = |cam: &BlurryCircleCamera| {
+            let mut rng = ChaCha8Rng::seed_from_u64(9);
+            let mut z = vec![0.0f32; 64 * 64];
+            cam.render(&[-1.5, -1.5], Some(&mut rng), &mut z).unwrap();
+            let bg: Vec<f64> = z[..64 * 20].iter().map(|&v| v as f64).collect();
+            (bg.iter().map(|v| v * v).sum::<f64>() / bg.len() as f64).sqrt()
+        };
+        let rel = far_std(&bright(NoiseScale::RelativeToMax));
+        let abs = far_std(&bright(NoiseScale::Absolute));
+        assert!((rel / 5.0 - 1.0).abs() < 0.05, "relative noise std {rel}");
+        assert!((abs / 0.05 - 1.0).abs() < 0.05, "absolute noise std {abs}");
     }
 
     #[test]

@@ -37,7 +37,9 @@ mod io;
 pub mod ridge;
 pub mod trajectories;
 
-pub use camera::{BlurryCircleCamera, Camera, CameraConfig, FieldOfView};
+pub use camera::{
+    BlurryCircleCamera, Camera, CameraConfig, FieldOfView, NoiseScale, Normalization, PixelGrid,
+};
 pub use dataset::PerceptionDataset;
 pub use error::VisionError;
 pub use ridge::{
