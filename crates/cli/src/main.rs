@@ -44,6 +44,22 @@ enum Experiment {
 }
 
 #[derive(Subcommand)]
+enum SweepAction {
+    /// Merge sweep outputs (shards of one sweep) into one directory.
+    Merge {
+        /// Sweep output directories (each with sweep.json and cells.csv).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Overwrite an output directory that already holds results.
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+#[derive(Subcommand)]
 enum Command {
     /// Solve a synthesis problem (nominal, or robust with a [robust] table) and print a summary.
     Synth {
@@ -107,6 +123,25 @@ enum Command {
     Reproduce {
         #[command(subcommand)]
         experiment: Experiment,
+    },
+    /// A map of the regimes: the synthetic experiment over one or two config axes (cells.csv,
+    /// heat maps, manifest). `sightline sweep merge DIR... --out DIR` merges shards.
+    #[command(args_conflicts_with_subcommands = true)]
+    Sweep {
+        #[command(subcommand)]
+        action: Option<SweepAction>,
+        /// The sweep file (TOML: base, [set], [[axes]]; see the README).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Run a deterministic subset: the cells with index % N == I - 1 (1 <= I <= N).
+        #[arg(long, value_name = "I/N")]
+        shard: Option<String>,
+        /// Overwrite an output directory that already holds results.
+        #[arg(long)]
+        force: bool,
     },
     /// Time the syntheses (medians of repeated runs) and print a Markdown table.
     Bench {
@@ -192,8 +227,94 @@ fn reproduce_summary(s: &sightline_sim::SyntheticSummary) -> String {
     out
 }
 
+fn sweep_summary(o: &sightline_sim::sweep::SweepOutcome) -> String {
+    let mut out = format!(
+        "{:>5} {:<24} {:>9} {:>10} {:>13} {:>13} {:>13} {:>13}\n",
+        "cell",
+        "values",
+        "robust",
+        "gamma_min",
+        "fail rob L1",
+        "fail rob LQG",
+        "fail nom L1",
+        "fail nom LQG"
+    );
+    for chunk in o.rows.chunks(4) {
+        let r = &chunk[0];
+        let share = |k: &str| {
+            chunk
+                .iter()
+                .find(|x| x.controller == k)
+                .map_or("-".to_string(), |x| format!("{:.0} %", 100.0 * x.fail_share))
+        };
+        out.push_str(&format!(
+            "{:>5} {:<24} {:>9} {:>10} {:>13} {:>13} {:>13} {:>13}\n",
+            r.cell,
+            r.values.join(", "),
+            if r.robust_feasible { "feasible" } else { "no" },
+            if r.gamma_min.is_finite() {
+                format!("{:.4}", r.gamma_min)
+            } else {
+                "-".into()
+            },
+            share("robust_l1"),
+            share("robust_lqg"),
+            share("nominal_l1"),
+            share("nominal_lqg"),
+        ));
+    }
+    out
+}
+
 fn run(cli: Cli) -> Result<i32, CliError> {
     match cli.command {
+        Command::Sweep {
+            action,
+            config,
+            out,
+            shard,
+            force,
+        } => {
+            use sightline_sim::sweep;
+            let outcome = match action {
+                Some(SweepAction::Merge { dirs, out, force }) => {
+                    let o = sweep::merge(&dirs, &out, force, std::env::args().collect())?;
+                    println!(
+                        "merged {} cells from {} directories into {}",
+                        o.cells,
+                        dirs.len(),
+                        out.display()
+                    );
+                    o
+                }
+                None => {
+                    let config = config.ok_or_else(|| {
+                        CliError::Usage("sweep needs --config SWEEP.toml and --out DIR".into())
+                    })?;
+                    let out = out.ok_or_else(|| {
+                        CliError::Usage("sweep needs --config SWEEP.toml and --out DIR".into())
+                    })?;
+                    let shard = shard.as_deref().map(sweep::Shard::parse).transpose()?;
+                    let plan = sweep::SweepPlan::load(&config)?;
+                    let o = sweep::run_sweep(
+                        &plan,
+                        shard,
+                        &out,
+                        force,
+                        std::env::args().collect(),
+                    )?;
+                    println!(
+                        "{} cells in {:.1} s written to {} (cells.csv, heat maps, manifest.json)",
+                        o.cells,
+                        o.seconds,
+                        out.display()
+                    );
+                    o
+                }
+            };
+            print!("{}", sweep_summary(&outcome));
+            Ok(exit::OK)
+        }
         Command::Synth {
             config,
             preset,

@@ -16,6 +16,7 @@
 
 pub mod atomic;
 pub mod csv;
+pub mod heatmap;
 mod error;
 pub mod manifest;
 pub mod plot;

@@ -56,7 +56,7 @@ const TICK_SIZE: f64 = 16.0;
 const LEGEND_SIZE: f64 = 17.0;
 
 /// Registers the bundled DejaVu Sans faces as the `sans-serif` family (once per process).
-fn ensure_fonts() -> Result<(), ReportError> {
+pub(crate) fn ensure_fonts() -> Result<(), ReportError> {
     static REGISTERED: OnceLock<Result<(), &'static str>> = OnceLock::new();
     let r = REGISTERED.get_or_init(|| {
         let faces: [(FontStyle, &'static [u8], &'static str); 4] = [
@@ -494,7 +494,7 @@ struct Figure<'a> {
 
 type DrawResult = Result<(), String>;
 
-fn backend_err<E: std::fmt::Display>(e: E) -> String {
+pub(crate) fn backend_err<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 

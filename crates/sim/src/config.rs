@@ -13,7 +13,9 @@
 //! ```
 
 use serde::{Deserialize, Serialize};
-use sightline_vision::{CameraConfig, CircleReference, FieldOfView};
+use sightline_vision::{
+    CameraConfig, CircleReference, FieldOfView, NoiseScale, Normalization, PixelGrid,
+};
 
 use crate::error::{invalid, SimError};
 
@@ -61,6 +63,19 @@ pub struct CameraSettings {
     /// Standard deviation of i.i.d. Gaussian pixel noise \[0\]. With 0 the loop uses the exact
     /// separable render-and-predict identity; with noise it renders full images.
     pub pixel_noise_std: f64,
+    /// Blob standard deviation as a fraction of the field of view's x-width [omitted: use
+    /// `sigma`]. When given it replaces `sigma` (`sigma = sigma_fraction * (fov_x[1] - fov_x[0])`);
+    /// the authors' first public code uses 0.06 on the field `[-0.5, 0.5)`.
+    pub sigma_fraction: Option<f64>,
+    /// Pixel sample points \[`cell_centres`\]; `lower_edges` is the grid `mgrid / n - 0.5` of the
+    /// authors' code on the field `[-0.5, 0.5)` (`sightline_vision::PixelGrid`).
+    pub pixel_grid: PixelGrid,
+    /// `absolute` \[default\] or `relative_to_max`: the noise std is `pixel_noise_std` times the
+    /// noiseless image's maximum (`sightline_vision::NoiseScale`).
+    pub noise_scale: NoiseScale,
+    /// `none` \[default\] or `min_max`: each image scaled to `[0, 1]` after the noise
+    /// (`sightline_vision::Normalization`; images are then always rendered in full).
+    pub normalization: Normalization,
 }
 
 impl Default for CameraSettings {
@@ -74,6 +89,10 @@ impl Default for CameraSettings {
             sigma: 0.6,
             intensity: c.intensity,
             pixel_noise_std: c.pixel_noise_std,
+            sigma_fraction: None,
+            pixel_grid: c.pixel_grid,
+            noise_scale: c.noise_scale,
+            normalization: c.normalization,
         }
     }
 }
@@ -88,15 +107,28 @@ impl CameraSettings {
                 x: self.fov_x,
                 y: self.fov_y,
             },
-            sigma: self.sigma,
+            sigma: self.effective_sigma(),
             intensity: self.intensity,
             pixel_noise_std: self.pixel_noise_std,
+            pixel_grid: self.pixel_grid,
+            noise_scale: self.noise_scale,
+            normalization: self.normalization,
+        }
+    }
+
+    /// The blob standard deviation in world units (`sigma_fraction` times the x-width, or
+    /// `sigma`).
+    pub fn effective_sigma(&self) -> f64 {
+        match self.sigma_fraction {
+            Some(f) => f * (self.fov_x[1] - self.fov_x[0]),
+            None => self.sigma,
         }
     }
 }
 
-/// The nominal reference `r_k = center + radius (cos(2 pi k/period), sin(2 pi k/period))`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The nominal reference `r_k = center + radius (cos(2 pi k/period), sin(2 pi k/period))`,
+/// reference velocities zero (the trackers get no feedforward).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ReferenceSettings {
     /// Centre (default `[0, 0]`).
@@ -108,6 +140,10 @@ pub struct ReferenceSettings {
     /// is far from the training data (`r_ref ~ 0.17-0.28`) and the robust program is
     /// infeasible.
     pub period: usize,
+    /// Steps per revolution as a real number [omitted: `period`]; replaces `period` when given.
+    /// The authors' first public code runs the angle `linspace(0, 6 pi, 200)`: three loops in
+    /// 199 steps, `period_steps = 199 / 3`.
+    pub period_steps: Option<f64>,
 }
 
 impl Default for ReferenceSettings {
@@ -117,12 +153,32 @@ impl Default for ReferenceSettings {
             center: c.center,
             radius: c.radius,
             period: 200,
+            period_steps: None,
         }
     }
 }
 
 impl ReferenceSettings {
-    /// The vision crate's reference.
+    /// `r_k` (bit-identical to [`CircleReference::at`] when `period_steps` is omitted).
+    pub fn at(&self, k: usize) -> [f64; 2] {
+        match self.period_steps {
+            None => self.to_circle().at(k),
+            Some(p) => {
+                let th = 2.0 * std::f64::consts::PI * k as f64 / p;
+                [
+                    self.center[0] + self.radius * th.cos(),
+                    self.center[1] + self.radius * th.sin(),
+                ]
+            }
+        }
+    }
+
+    /// Steps per revolution (`period_steps`, or `period`).
+    pub fn steps_per_revolution(&self) -> f64 {
+        self.period_steps.unwrap_or(self.period as f64)
+    }
+
+    /// The vision crate's reference (integer `period`; `period_steps` is not representable).
     pub fn to_circle(&self) -> CircleReference {
         CircleReference {
             center: self.center,
@@ -157,6 +213,74 @@ pub struct TrainingSettings {
     /// Ridge weights tried; the one with the smallest validation MSE is used
     /// \[9 log-spaced values 1e-6 .. 1e2\].
     pub lambdas: Vec<f64>,
+    /// LQR weight of the velocities [omitted: `lqr_q`]: `Q = diag(q, q_v, q, q_v)`. The
+    /// authors' first public code uses `Q = diag(25, 0, 25, 0)`.
+    pub lqr_q_velocity: Option<f64>,
+    /// Standard deviation of i.i.d. Gaussian exploration noise added to all four states at
+    /// every step, `x_{k+1} = A x_k + B u_k + w_k` \[0\] (the authors' code: 0.015).
+    pub state_noise_std: f64,
+    /// The plant's input matrix per axis, `unit` (`B = [0; 1]`, the paper's model) \[default\]
+    /// or `dt` (`B = [0; dt]`, the authors' code). Used by the training data, the syntheses
+    /// and the rollouts alike.
+    pub input_scaling: InputScale,
+    /// Initial state `[p1, v1, p2, v2]` of every trajectory [omitted: at rest on `r_0`].
+    pub initial_state: Option<[f64; 4]>,
+    /// The deployed map's intercept: `fit` \[default\] or `dropped` (fitted with an
+    /// unpenalised intercept like scikit-learn's `Ridge`, then set to zero: the authors' code
+    /// deploys `ridge.coef_` only).
+    pub intercept: Intercept,
+}
+
+/// The plant's input matrix per axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InputScale {
+    /// `B = [0; 1]` \[default\].
+    #[default]
+    Unit,
+    /// `B = [0; dt]`.
+    Dt,
+}
+
+impl InputScale {
+    /// The velocity gain of the input, `v_{k+1} = v_k + g u_k`.
+    pub fn gain(self, dt: f64) -> f64 {
+        match self {
+            InputScale::Unit => 1.0,
+            InputScale::Dt => dt,
+        }
+    }
+    /// The `sightline_lti` equivalent.
+    pub fn to_lti(self) -> sightline_lti::InputScaling {
+        match self {
+            InputScale::Unit => sightline_lti::InputScaling::Unit,
+            InputScale::Dt => sightline_lti::InputScaling::Dt,
+        }
+    }
+}
+
+/// The deployed map's intercept.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Intercept {
+    /// `p(z) = W z + b` as fitted \[default\].
+    #[default]
+    Fit,
+    /// `p(z) = W z`: `W` fitted with an unpenalised intercept, which is then dropped.
+    Dropped,
+}
+
+impl TrainingSettings {
+    /// Whether the training data need this crate's own generator (`sim::explore`) instead of
+    /// `sightline_vision::generate_splits` (which has unit `B`, uniform reference perturbations,
+    /// `Q = q I`, integer periods and starts at rest on `r_0`).
+    pub fn needs_own_generator(&self, reference: &ReferenceSettings) -> bool {
+        self.state_noise_std > 0.0
+            || self.input_scaling != InputScale::Unit
+            || self.initial_state.is_some()
+            || self.lqr_q_velocity.is_some()
+            || reference.period_steps.is_some()
+    }
 }
 
 impl Default for TrainingSettings {
@@ -171,6 +295,11 @@ impl Default for TrainingSettings {
             lqr_q: 1.0,
             lqr_r: 1.0,
             lambdas: sightline_vision::RidgeSettings::default().lambdas,
+            lqr_q_velocity: None,
+            state_noise_std: 0.0,
+            input_scaling: InputScale::Unit,
+            initial_state: None,
+            intercept: Intercept::Fit,
         }
     }
 }
@@ -259,6 +388,46 @@ pub struct SynthesisSettings {
     /// and are repeated with refinement anyway (default run: 33 attempts for 19 robust L1
     /// solves, 9.4 s; with it: one attempt each, ~50 iterations, 4.7 s).
     pub iterative_refinement: bool,
+    /// The four designs of the authors' first public code instead of the data-derived ones
+    /// [omitted: data-derived]: see [`FixedBoundSettings`] and `crate::fixed_bound`. The
+    /// data-derived error model is still computed, and every design gets its Theorem 4.1
+    /// certificate under it.
+    pub fixed_bound: Option<FixedBoundSettings>,
+}
+
+/// Designs with a fixed bound on `||Phi_xe||` (the first version of the paper's public code):
+/// the plant `x+ = A x + B u + w`, `y = C x + e`; objective `||diag(Q^1/2, R^1/2) Phi
+/// diag(w_w I, w_e I)||` (L1 for the L1 designs, squared H2 for the LQG ones); robust L1 adds
+/// `||Phi_xe||_L1 <= l1_bound` (all state rows), robust LQG `||Phi_xe^T||_L1 <= lqg_bound` (the
+/// largest column sum); nominal designs are unconstrained. Controllers are fed `y - r`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FixedBoundSettings {
+    /// Bound of robust L1 \[1.43 = 1 / (0.1 + 0.5 + 0.1)\].
+    pub l1_bound: f64,
+    /// Bound of robust LQG on the transpose \[2.64 = 1 / (0.04 + sqrt(2) (0.2 + 0.04))\].
+    pub lqg_bound: f64,
+    /// State weight `Q = diag(q_diag)` \[`[25, 0, 25, 0]`\].
+    pub q_diag: [f64; 4],
+    /// Input weight `R = r I` \[1\].
+    pub r: f64,
+    /// Weight `w_w` of the process-noise columns \[0.5\].
+    pub process_weight: f64,
+    /// Weight `w_e` of the sensor-noise columns \[0.5\].
+    pub sensor_weight: f64,
+}
+
+impl Default for FixedBoundSettings {
+    fn default() -> Self {
+        Self {
+            l1_bound: 1.43,
+            lqg_bound: 2.64,
+            q_diag: [25.0, 0.0, 25.0, 0.0],
+            r: 1.0,
+            process_weight: 0.5,
+            sensor_weight: 0.5,
+        }
+    }
 }
 
 impl Default for SynthesisSettings {
@@ -273,6 +442,7 @@ impl Default for SynthesisSettings {
             search_log_width: 1e-2,
             search_flatness: 1e-4,
             iterative_refinement: true,
+            fixed_bound: None,
         }
     }
 }
@@ -297,6 +467,26 @@ pub struct RolloutSettings {
     /// Stop a rollout when its position leaves the field of view [false: keep going, the image
     /// is then the (mostly black) image of the true position and the step is flagged].
     pub stop_on_left_view: bool,
+    /// Gaussian initial states \[0: off\]: `xi_0 = clip(x0 + std N(0, I_4), +-initial_state_clip)`
+    /// with `x0 = training.initial_state` (or at rest on `r_0`), velocities included (the
+    /// authors' code: 0.1, clipped at 0.48). Needs `initial_position_perturbation = 0`.
+    pub initial_state_std: f64,
+    /// Clip of the Gaussian initial states, per entry (required with `initial_state_std > 0`).
+    pub initial_state_clip: Option<f64>,
+    /// Norm of the recorded tracking and perception errors: `inf` \[default\] or `euclidean`
+    /// (the authors' figures).
+    pub tracking_norm: TrackingNorm,
+}
+
+/// Norm of the recorded tracking and perception errors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackingNorm {
+    /// `||.||_inf` \[default\] (the certificate's norm).
+    #[default]
+    Inf,
+    /// `||.||_2`.
+    Euclidean,
 }
 
 impl Default for RolloutSettings {
@@ -308,6 +498,9 @@ impl Default for RolloutSettings {
             reference_offset: 0.02,
             reference_noise: 0.0,
             stop_on_left_view: false,
+            initial_state_std: 0.0,
+            initial_state_clip: None,
+            tracking_norm: TrackingNorm::Inf,
         }
     }
 }
@@ -451,6 +644,9 @@ impl SyntheticConfig {
             }
         }
         positive("camera.sigma", c.sigma)?;
+        if let Some(f) = c.sigma_fraction {
+            positive("camera.sigma_fraction", f)?;
+        }
         positive("camera.intensity", c.intensity)?;
         nonneg("camera.pixel_noise_std", c.pixel_noise_std)?;
 
@@ -459,6 +655,9 @@ impl SyntheticConfig {
         finite("reference.center[1]", r.center[1])?;
         nonneg("reference.radius", r.radius)?;
         at_least("reference.period", r.period, 1)?;
+        if let Some(p) = r.period_steps {
+            positive("reference.period_steps", p)?;
+        }
 
         let t = &self.training;
         positive("training.dt", t.dt)?;
@@ -473,6 +672,15 @@ impl SyntheticConfig {
         nonneg("training.perturbation", t.perturbation)?;
         positive("training.lqr_q", t.lqr_q)?;
         positive("training.lqr_r", t.lqr_r)?;
+        if let Some(q) = t.lqr_q_velocity {
+            nonneg("training.lqr_q_velocity", q)?;
+        }
+        nonneg("training.state_noise_std", t.state_noise_std)?;
+        if let Some(x0) = t.initial_state {
+            for v in x0 {
+                finite("training.initial_state entry", v)?;
+            }
+        }
         if t.lambdas.is_empty() {
             return Err(invalid(
                 "training.lambdas",
@@ -570,6 +778,23 @@ impl SyntheticConfig {
         if s.max_iter == 0 {
             return Err(invalid("synthesis.max_iter", 0, "an integer >= 1"));
         }
+        if let Some(fb) = &s.fixed_bound {
+            positive("synthesis.fixed_bound.l1_bound", fb.l1_bound)?;
+            positive("synthesis.fixed_bound.lqg_bound", fb.lqg_bound)?;
+            for q in fb.q_diag {
+                nonneg("synthesis.fixed_bound.q_diag entry", q)?;
+            }
+            if fb.q_diag[0] + fb.q_diag[2] <= 0.0 {
+                return Err(invalid(
+                    "synthesis.fixed_bound.q_diag",
+                    format!("{:?}", fb.q_diag),
+                    "a positive weight on at least one position",
+                ));
+            }
+            positive("synthesis.fixed_bound.r", fb.r)?;
+            positive("synthesis.fixed_bound.process_weight", fb.process_weight)?;
+            positive("synthesis.fixed_bound.sensor_weight", fb.sensor_weight)?;
+        }
 
         let ro = &self.rollouts;
         at_least("rollouts.count", ro.count, 1)?;
@@ -590,6 +815,28 @@ impl SyntheticConfig {
         )?;
         nonneg("rollouts.reference_offset", ro.reference_offset)?;
         nonneg("rollouts.reference_noise", ro.reference_noise)?;
+        nonneg("rollouts.initial_state_std", ro.initial_state_std)?;
+        if ro.initial_state_std > 0.0 && ro.initial_position_perturbation > 0.0 {
+            return Err(invalid(
+                "rollouts.initial_position_perturbation",
+                ro.initial_position_perturbation,
+                "0 when rollouts.initial_state_std > 0 (one kind of initial perturbation)",
+            ));
+        }
+        match ro.initial_state_clip {
+            Some(cl) => {
+                positive("rollouts.initial_state_clip", cl)?;
+            }
+            None if ro.initial_state_std > 0.0 => {
+                return Err(invalid(
+                    "rollouts.initial_state_clip",
+                    "none",
+                    "a clip > 0 when rollouts.initial_state_std > 0 (the certificate's Delta_ref \
+                     needs a bounded initial position; the authors' code clips at 0.48)",
+                ));
+            }
+            None => {}
+        }
 
         // The references (training: circle + perturbation; rollouts: circle + offset + noise,
         // initial positions) must lie inside the camera's field of view, or the map is trained

@@ -294,7 +294,7 @@ pub fn design_all(
     progress: &(dyn Fn(ControllerKind) + Sync),
 ) -> Result<Vec<Design>, SimError> {
     let eps_e = cfg.synthesis.nominal_eps_e.unwrap_or(em.model.r0);
-    if !(eps_e.is_finite() && eps_e > 0.0) {
+    if cfg.synthesis.fixed_bound.is_none() && !(eps_e.is_finite() && eps_e > 0.0) {
         return Err(SimError::Stage {
             stage: "synthesis",
             message: format!(
@@ -307,7 +307,10 @@ pub fn design_all(
     ControllerKind::ALL
         .par_iter()
         .map(|&kind| {
-            let d = design(cfg, em, kind, eps_e);
+            let d = match cfg.synthesis.fixed_bound {
+                Some(_) => crate::fixed_bound::design(cfg, em, kind),
+                None => design(cfg, em, kind, eps_e),
+            };
             progress(kind);
             d
         })

@@ -8,7 +8,7 @@
 //! ridge map `p(z) = W z + b` is fitted on the training images, `lambda` chosen by validation MSE.
 
 use serde::{Deserialize, Serialize};
-use sightline_lti::{double_integrator, lqr, InputScaling, Mat};
+use sightline_lti::{double_integrator, lqr, Mat};
 use sightline_vision::{
     fit_ridge, generate_splits, position_matrix, BlurryCircleCamera, LambdaScore, LinearMap,
     PerceptionDataset, RidgeForm, RidgeSettings, SplitSpec, SplitsConfig, TrajectoryConfig,
@@ -67,8 +67,10 @@ pub struct DataSummary {
 
 /// LQR gain of the data-collecting controller, `u = K x` (so `u = K (x - x_ref)` tracks).
 pub fn training_gain(cfg: &SyntheticConfig) -> Result<Mat, SimError> {
-    let sys = double_integrator(2, cfg.training.dt, InputScaling::Unit)?;
-    let q = Mat::identity(4, 4) * cfg.training.lqr_q;
+    let t = &cfg.training;
+    let sys = double_integrator(2, t.dt, t.input_scaling.to_lti())?;
+    let qv = t.lqr_q_velocity.unwrap_or(t.lqr_q);
+    let q = Mat::from_diagonal(&nalgebra::DVector::from_vec(vec![t.lqr_q, qv, t.lqr_q, qv]));
     let r = Mat::identity(2, 2) * cfg.training.lqr_r;
     Ok(lqr(&sys, &q, &r)?.k)
 }
@@ -98,42 +100,57 @@ pub fn train_perception(cfg: &SyntheticConfig) -> Result<TrainedPerception, SimE
     let camera = BlurryCircleCamera::new(cfg.camera.to_camera_config())?;
     let gain = training_gain(cfg)?;
     let seeds = cfg.seeds();
-    let tc = TrajectoryConfig {
-        dt: cfg.training.dt,
-        reference: cfg.reference.to_circle(),
-        perturbation_bound: cfg.training.perturbation,
-        steps: cfg.training.steps,
-        initial_state: None,
+    let t = &cfg.training;
+    let [train_states, val_states, hold_states] = if t.needs_own_generator(&cfg.reference) {
+        [
+            (t.trajectories, seeds.training),
+            (t.validation_trajectories, seeds.validation),
+            (t.holdout_trajectories, seeds.holdout),
+        ]
+        .map(|(count, seed)| crate::explore::split_states(cfg, &gain, count, seed))
+    } else {
+        let tc = TrajectoryConfig {
+            dt: t.dt,
+            reference: cfg.reference.to_circle(),
+            perturbation_bound: t.perturbation,
+            steps: t.steps,
+            initial_state: None,
+        };
+        let splits = generate_splits(
+            &tc,
+            &gain,
+            &SplitsConfig {
+                training: SplitSpec {
+                    count: t.trajectories,
+                    seed: seeds.training,
+                },
+                validation: SplitSpec {
+                    count: t.validation_trajectories,
+                    seed: seeds.validation,
+                },
+                holdout: SplitSpec {
+                    count: t.holdout_trajectories,
+                    seed: seeds.holdout,
+                },
+            },
+        )?;
+        let states = |ts: &[sightline_vision::Trajectory]| -> Vec<[f64; 4]> {
+            ts.iter().flat_map(|t| t.states.iter().copied()).collect()
+        };
+        [
+            states(&splits.training),
+            states(&splits.validation),
+            states(&splits.holdout),
+        ]
     };
-    let splits = generate_splits(
-        &tc,
-        &gain,
-        &SplitsConfig {
-            training: SplitSpec {
-                count: cfg.training.trajectories,
-                seed: seeds.training,
-            },
-            validation: SplitSpec {
-                count: cfg.training.validation_trajectories,
-                seed: seeds.validation,
-            },
-            holdout: SplitSpec {
-                count: cfg.training.holdout_trajectories,
-                seed: seeds.holdout,
-            },
-        },
-    )?;
     let c = position_matrix();
-    let states = |ts: &[sightline_vision::Trajectory]| -> Vec<[f64; 4]> {
-        ts.iter().flat_map(|t| t.states.iter().copied()).collect()
+    let render = |xs: &[[f64; 4]], stream: u64| {
+        PerceptionDataset::render(&camera, xs, &c, seeds.pixel_noise ^ stream)
     };
-    let render = |ts: &[sightline_vision::Trajectory], stream: u64| {
-        PerceptionDataset::render(&camera, &states(ts), &c, seeds.pixel_noise ^ stream)
-    };
-    let train = render(&splits.training, 0)?;
-    let val = render(&splits.validation, 1)?;
-    let hold = render(&splits.holdout, 2)?;
-    let fit = fit_ridge(
+    let train = render(&train_states, 0)?;
+    let val = render(&val_states, 1)?;
+    let hold = render(&hold_states, 2)?;
+    let mut fit = fit_ridge(
         &train.regression_data(),
         &val.regression_data(),
         &RidgeSettings {
@@ -141,12 +158,39 @@ pub fn train_perception(cfg: &SyntheticConfig) -> Result<TrainedPerception, SimE
             form: RidgeForm::Auto,
         },
     )?;
+    if cfg.training.intercept == crate::config::Intercept::Dropped {
+        let m = &fit.map;
+        fit.map = LinearMap::new(
+            m.output_dim(),
+            m.input_dim(),
+            m.weights().to_vec(),
+            vec![0.0; m.output_dim()],
+        )?;
+    }
     let (training_positions, training_errors) = errors_of(&fit.map, &train)?;
     let (holdout_positions, holdout_errors) = errors_of(&fit.map, &hold)?;
     let holdout_max_abs = holdout_errors
         .iter()
         .map(|e| e[0].abs().max(e[1].abs()))
         .fold(0.0, f64::max);
+    // With the intercept dropped the deployed map's training errors differ from the fit's:
+    // recompute them from the deployed map.
+    let (train_mse, train_max_abs) = if cfg.training.intercept == crate::config::Intercept::Dropped {
+        let n = training_errors.len().max(1) as f64;
+        (
+            training_errors
+                .iter()
+                .map(|e| e[0] * e[0] + e[1] * e[1])
+                .sum::<f64>()
+                / (2.0 * n),
+            training_errors
+                .iter()
+                .map(|e| e[0].abs().max(e[1].abs()))
+                .fold(0.0, f64::max),
+        )
+    } else {
+        (fit.train_mse, fit.train_max_abs)
+    };
     let summary = DataSummary {
         lqr_gain: (0..gain.nrows())
             .map(|i| gain.row(i).iter().copied().collect())
@@ -156,8 +200,8 @@ pub fn train_perception(cfg: &SyntheticConfig) -> Result<TrainedPerception, SimE
         holdout_samples: hold.len(),
         lambda: fit.lambda,
         ridge_scores: fit.scores.clone(),
-        train_mse: fit.train_mse,
-        train_max_abs: fit.train_max_abs,
+        train_mse,
+        train_max_abs,
         holdout_max_abs,
         seconds: t0.elapsed().as_secs_f64(),
     };

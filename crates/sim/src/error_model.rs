@@ -37,7 +37,7 @@ use sightline_robust::{
 };
 use sightline_sls::problem::Block;
 use sightline_sls::{minimize_ratio, FirResponse, SolverSettings, SynthesisStatus};
-use sightline_vision::{BlurryCircleCamera, CircleReference, LinearMap};
+use sightline_vision::{BlurryCircleCamera, LinearMap};
 
 use crate::config::SyntheticConfig;
 use crate::data::TrainedPerception;
@@ -197,7 +197,17 @@ pub fn state_scaling(velocity_scale: f64) -> Mat {
 /// `A' = T A T^-1`, `B' = T B`, `C' = C T^-1 = C`, `H' = T H = -C^T`. With `s = 1` this is the
 /// paper's plant. The map `y -> u` of any controller is the same in both coordinates.
 pub fn waypoint_plant(dt: f64, velocity_scale: f64) -> Result<sightline_lti::StateSpace, SimError> {
-    let sys = double_integrator(2, dt, InputScaling::Unit)?;
+    waypoint_plant_with(dt, velocity_scale, InputScaling::Unit)
+}
+
+/// [`waypoint_plant`] with the input matrix `B = [0; 1]` or `[0; dt]` per axis
+/// (`training.input_scaling`).
+pub fn waypoint_plant_with(
+    dt: f64,
+    velocity_scale: f64,
+    input: InputScaling,
+) -> Result<sightline_lti::StateSpace, SimError> {
+    let sys = double_integrator(2, dt, input)?;
     let t = state_scaling(velocity_scale);
     let tinv = state_scaling(1.0 / velocity_scale);
     let scaled =
@@ -216,7 +226,7 @@ pub fn robust_problem(
 ) -> Result<RobustProblem, SimError> {
     let s = cfg.synthesis.velocity_scale;
     Ok(RobustProblem {
-        system: waypoint_plant(cfg.training.dt, s)?,
+        system: waypoint_plant_with(cfg.training.dt, s, cfg.training.input_scaling.to_lti())?,
         q_sqrt: state_scaling(1.0 / s),
         r_sqrt: Mat::identity(2, 2),
         horizon: cfg.synthesis.horizon,
@@ -324,10 +334,10 @@ fn inf_dist(a: [f64; 2], b: [f64; 2]) -> f64 {
 
 /// `(Delta_ref, r_ref)` of the rollout reference (module docs).
 pub fn task_bounds(cfg: &SyntheticConfig, training: &ErrorDataset) -> Result<TaskBounds, SimError> {
-    let circle: CircleReference = cfg.reference.to_circle();
+    let circle = cfg.reference;
     let ro = &cfg.rollouts;
     // The circle is periodic: one period (or the rollout length if shorter) covers every step.
-    let kmax = ro.steps.min(circle.period);
+    let kmax = ro.steps.min(circle.steps_per_revolution().ceil() as usize);
     let mut nominal_step = 0.0f64;
     let mut nominal_distance = 0.0f64;
     for k in 0..=kmax {
@@ -336,9 +346,22 @@ pub fn task_bounds(cfg: &SyntheticConfig, training: &ErrorDataset) -> Result<Tas
         nominal_distance = nominal_distance.max(training.nearest(&c)?.distance);
     }
     let start_distance = training.nearest(&circle.at(0))?.distance;
-    let delta_ref = (nominal_step + 2.0 * ro.reference_noise).max(ro.initial_position_perturbation);
+    // Gaussian initial states (clipped to +-c per entry): the initial position lies in the box
+    // [-c, c]^2, so `||r_0 - C xi_0||_inf <= max_i |r_0,i| + c`. Their random initial velocities are outside Prop. 4.3's
+    // task (which starts at rest); the certificate check still counts violations.
+    let a0 = if ro.initial_state_std > 0.0 {
+        let c0 = circle.at(0);
+        match ro.initial_state_clip {
+            Some(c) => c0[0].abs().max(c0[1].abs()) + c,
+            // Refused by the validation (initial_state_clip is required).
+            None => f64::INFINITY,
+        }
+    } else {
+        ro.initial_position_perturbation
+    };
+    let delta_ref = (nominal_step + 2.0 * ro.reference_noise).max(a0);
     let r_ref = (nominal_distance + ro.reference_offset + ro.reference_noise)
-        .max(start_distance + ro.reference_offset + ro.initial_position_perturbation);
+        .max(start_distance + ro.reference_offset + a0);
     Ok(TaskBounds {
         nominal_step,
         nominal_distance,

@@ -26,12 +26,15 @@ pub mod controllers;
 pub mod data;
 pub mod error;
 pub mod error_model;
+pub mod explore;
+pub mod fixed_bound;
 pub mod fir;
 pub mod perception;
 mod progress;
 pub mod report;
 pub mod rollout;
 pub mod summary;
+pub mod sweep;
 
 use std::path::Path;
 use std::time::{Instant, SystemTime};
@@ -154,7 +157,9 @@ pub fn run_experiment(cfg: &SyntheticConfig, progress: bool) -> Result<Experimen
         map: &perception.map,
         separable: &perception.separable,
         safe_set: &em.safe_set,
-        circle: cfg.reference.to_circle(),
+        circle: cfg.reference,
+        input_gain: cfg.training.input_scaling.gain(cfg.training.dt),
+        initial_state: cfg.training.initial_state,
         settings: &cfg.rollouts,
         dt: cfg.training.dt,
         seed: seeds.rollouts,

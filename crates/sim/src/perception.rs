@@ -118,7 +118,8 @@ impl<'a> Perceiver<'a> {
             });
         }
         let (h, w) = camera.image_shape();
-        let noisy = camera.config().pixel_noise_std > 0.0;
+        // Full renders whenever the image is not the separable outer product (noise, min-max).
+        let noisy = !camera.is_separable();
         Ok(Self {
             camera,
             map,

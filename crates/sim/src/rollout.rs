@@ -9,8 +9,11 @@
 //! xi_{k+1} = A xi_k + B u_k                   (the true double integrator)
 //! ```
 //!
-//! with `xi_0 = [r_0 + d, 0]` (at rest). Recorded per step: the tracking error
-//! `||C xi_k - r_k||_inf`, the perception error `||y_k - C xi_k||_inf`, the inf-norm distance of
+//! with `xi_0 = [r_0 + d, 0]` (at rest), or, with `rollouts.initial_state_std = s > 0`,
+//! `xi_0 = clip(x0 + s N(0, I_4), +-c)` (velocities included; `x0 = training.initial_state` or at
+//! rest on `r_0`). `B` is `[0; 1]` or `[0; dt]` per axis (`training.input_scaling`).
+//! Recorded per step: the tracking error `||C xi_k - r_k||` and the perception error
+//! `||y_k - C xi_k||` (inf-norm, or Euclidean with `rollouts.tracking_norm`), the inf-norm distance of
 //! `C xi_k` to the nearest training position, and whether `C xi_k` is in the safe set
 //! `X_gamma` (Lemma 3.1) for the `gamma` the controller is checked against.
 //!
@@ -30,9 +33,10 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use sightline_robust::SafeSet;
-use sightline_vision::{BlurryCircleCamera, CircleReference, LinearMap};
+use rand_distr::{Distribution, StandardNormal};
+use sightline_vision::{BlurryCircleCamera, LinearMap};
 
-use crate::config::RolloutSettings;
+use crate::config::{ReferenceSettings, RolloutSettings, TrackingNorm};
 use crate::controllers::LoopController;
 use crate::error::SimError;
 use crate::perception::Perceiver;
@@ -52,7 +56,11 @@ pub struct RolloutSetup<'a> {
     /// Safe set (training positions, `S`, `r`).
     pub safe_set: &'a SafeSet,
     /// Nominal circle.
-    pub circle: CircleReference,
+    pub circle: ReferenceSettings,
+    /// Velocity gain of the input (`1` for `B = [0; 1]`, `dt` for `B = [0; dt]`).
+    pub input_gain: f64,
+    /// Centre `x0` of Gaussian initial states (`None`: at rest on `r_0`).
+    pub initial_state: Option<[f64; 4]>,
     /// Rollout settings.
     pub settings: &'a RolloutSettings,
     /// Time step.
@@ -109,6 +117,13 @@ fn inf_dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).abs().max((a[1] - b[1]).abs())
 }
 
+fn err_norm(norm: TrackingNorm, a: [f64; 2], b: [f64; 2]) -> f64 {
+    match norm {
+        TrackingNorm::Inf => inf_dist(a, b),
+        TrackingNorm::Euclidean => (a[0] - b[0]).hypot(a[1] - b[1]),
+    }
+}
+
 fn item_rng(seed: u64, index: usize) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(index as u64);
@@ -156,8 +171,17 @@ pub fn run_rollout(
     let c0 = setup.circle.at(0);
     let n0 = uniform2(&mut rng, s.reference_noise);
     let mut r = [c0[0] + o[0] + n0[0], c0[1] + o[1] + n0[1]];
-    let p0 = [r[0] + d[0], r[1] + d[1]];
-    let mut x = [p0[0], 0.0, p0[1], 0.0];
+    let mut x = if s.initial_state_std > 0.0 {
+        let x0 = setup.initial_state.unwrap_or([c0[0], 0.0, c0[1], 0.0]);
+        let clip = s.initial_state_clip.unwrap_or(f64::INFINITY);
+        x0.map(|v| {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            (v + s.initial_state_std * z).clamp(-clip, clip)
+        })
+    } else {
+        [r[0] + d[0], 0.0, r[1] + d[1], 0.0]
+    };
+    let p0 = [x[0], x[2]];
     tr.max_reference_step = inf_dist(r, p0);
     tr.max_reference_distance = data.nearest(&p0)?.distance;
     let (mut y, mut u) = ([0.0f64; 2], [0.0f64; 2]);
@@ -179,8 +203,8 @@ pub fn run_rollout(
         }
         tr.max_reference_distance = tr.max_reference_distance.max(data.nearest(&r)?.distance);
         perceiver.perceive(pos, Some(&mut noise_rng), &mut y)?;
-        tr.tracking.push(inf_dist(pos, r));
-        tr.perception.push(inf_dist(y, pos));
+        tr.tracking.push(err_norm(s.tracking_norm, pos, r));
+        tr.perception.push(err_norm(s.tracking_norm, y, pos));
         tr.distance.push(data.nearest(&pos)?.distance);
         if let Some(g) = gamma {
             tr.in_safe_set.push(setup.safe_set.contains(&pos, g)?);
@@ -188,9 +212,9 @@ pub fn run_rollout(
         ctrl.step(&[y[0] - r[0], y[1] - r[1]], &mut u);
         x = [
             x[0] + setup.dt * x[1],
-            x[1] + u[0],
+            x[1] + setup.input_gain * u[0],
             x[2] + setup.dt * x[3],
-            x[3] + u[1],
+            x[3] + setup.input_gain * u[1],
         ];
         let c = setup.circle.at(k + 1);
         let nk = uniform2(&mut rng, s.reference_noise);

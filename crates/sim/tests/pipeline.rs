@@ -295,7 +295,17 @@ fn leaving_the_field_of_view_is_recorded_not_fatal() {
             map: &map,
             separable: &sep,
             safe_set: &safe,
-            circle: sightline_vision::CircleReference::default(),
+            circle: {
+                let c = sightline_vision::CircleReference::default();
+                sightline_sim::config::ReferenceSettings {
+                    center: c.center,
+                    radius: c.radius,
+                    period: c.period,
+                    period_steps: None,
+                }
+            },
+            input_gain: 1.0,
+            initial_state: None,
             settings: &settings,
             dt: 0.1,
             seed: 1,

@@ -361,6 +361,9 @@ impl Camera for BlurryCircleCamera {
         }
         let c = self.inv_two_sigma_sq;
         let (u0, du) = self.col_grid;
+        if self.config.normalization == Normalization::MinMax {
+            return self.render_min_max(px, py, noise_rng, out);
+        }
         gaussian_on_grid(u0, du, w, px, c, 1.0, |j, g| out[j] = g as f32);
         // Rows in the order the recurrence visits them; row 0 holds g_x, so it is scaled last.
         let (v0, dv) = self.row_grid;
@@ -398,16 +401,58 @@ impl Camera for BlurryCircleCamera {
                 add_gaussian_noise(rng, std * scale, out);
             }
         }
-        if self.config.normalization == Normalization::MinMax {
-            let (lo, hi) = out
-                .iter()
-                .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
-                    (a.min(v), b.max(v))
-                });
-            if hi > lo {
-                let inv = 1.0 / (hi - lo);
-                out.iter_mut().for_each(|v| *v = (*v - lo) * inv);
+        Ok(())
+    }
+}
+
+impl BlurryCircleCamera {
+    /// The min-max normalised render, computed in `f64` and rounded to `f32` at the end: far
+    /// outside the view the blob's tail is below the `f32` range (about `1e-38`) but not below
+    /// `f64`'s, and its normalised image is still a blob at the edge (as with the `f64` images of
+    /// the authors' code). Noise is drawn in the same order as in the other path.
+    fn render_min_max(
+        &self,
+        px: f64,
+        py: f64,
+        noise_rng: Option<&mut dyn Rng>,
+        out: &mut [f32],
+    ) -> Result<(), VisionError> {
+        let (w, h) = (self.config.width, self.config.height);
+        let c = self.inv_two_sigma_sq;
+        let mut gx = vec![0.0f64; w];
+        let mut gy = vec![0.0f64; h];
+        let (u0, du) = self.col_grid;
+        gaussian_on_grid(u0, du, w, px, c, 1.0, |j, g| gx[j] = g);
+        let (v0, dv) = self.row_grid;
+        gaussian_on_grid(v0, dv, h, py, c, self.config.intensity, |i, g| gy[i] = g);
+        let mut img: Vec<f64> = gy
+            .iter()
+            .flat_map(|&a| gx.iter().map(move |&b| a * b))
+            .collect();
+        let std = self.config.pixel_noise_std;
+        if let Some(rng) = noise_rng {
+            if std > 0.0 {
+                let scale = match self.config.noise_scale {
+                    NoiseScale::Absolute => 1.0,
+                    NoiseScale::RelativeToMax => img.iter().copied().fold(0.0, f64::max),
+                };
+                for v in img.iter_mut() {
+                    let n: f64 = StandardNormal.sample(rng);
+                    *v += std * scale * n;
+                }
             }
+        }
+        let (lo, hi) = img
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        // A range so small that its inverse overflows (the blob's tail at the edge of the f64
+        // range) counts as a flat image, like a zero range: left unscaled.
+        let inv = 1.0 / (hi - lo);
+        let scaled = hi > lo && inv.is_finite();
+        for (o, &v) in out.iter_mut().zip(&img) {
+            *o = if scaled { ((v - lo) * inv) as f32 } else { v as f32 };
         }
         Ok(())
     }
@@ -796,6 +841,16 @@ mod tests {
         for (o, d) in out.iter().zip(&direct) {
             assert!((*o as f64 - (d - lo) / (hi - lo)).abs() < 1e-5);
         }
+        // Far outside the view (the blob's tail is below the f32 range) the normalised image
+        // is still finite and brightest at the nearest edge (column n - 1).
+        cam.render(&[1.5, 0.0], None, &mut out).unwrap();
+        assert!(out.iter().all(|v| v.is_finite()));
+        let brightest = (0..n * n).max_by(|&a, &b| out[a].total_cmp(&out[b])).unwrap();
+        assert_eq!(brightest % n, n - 1);
+        assert_eq!(out[brightest], 1.0);
+        // Where the range's inverse would overflow, the image is flat and finite, not NaN.
+        cam.render(&[2.6, 0.0], None, &mut out).unwrap();
+        assert!(out.iter().all(|v| v.is_finite()));
         // Noise relative to the maximum: with intensity 100 the noise std is 100 * 0.05.
         let bright = |scale| {
             camera(CameraConfig {
