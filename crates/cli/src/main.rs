@@ -245,7 +245,9 @@ fn sweep_summary(o: &sightline_sim::sweep::SweepOutcome) -> String {
             chunk
                 .iter()
                 .find(|x| x.controller == k)
-                .map_or("-".to_string(), |x| format!("{:.0} %", 100.0 * x.fail_share))
+                .map_or("-".to_string(), |x| {
+                    format!("{:.0} %", 100.0 * x.fail_share)
+                })
         };
         out.push_str(&format!(
             "{:>5} {:<24} {:>9} {:>10} {:>13} {:>13} {:>13} {:>13}\n",
@@ -296,13 +298,8 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                     })?;
                     let shard = shard.as_deref().map(sweep::Shard::parse).transpose()?;
                     let plan = sweep::SweepPlan::load(&config)?;
-                    let o = sweep::run_sweep(
-                        &plan,
-                        shard,
-                        &out,
-                        force,
-                        std::env::args().collect(),
-                    )?;
+                    let o =
+                        sweep::run_sweep(&plan, shard, &out, force, std::env::args().collect())?;
                     println!(
                         "{} cells in {:.1} s written to {} (cells.csv, heat maps, manifest.json)",
                         o.cells,

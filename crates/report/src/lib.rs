@@ -16,8 +16,8 @@
 
 pub mod atomic;
 pub mod csv;
-pub mod heatmap;
 mod error;
+pub mod heatmap;
 pub mod manifest;
 pub mod plot;
 pub mod table;

@@ -175,7 +175,8 @@ pub fn train_perception(cfg: &SyntheticConfig) -> Result<TrainedPerception, SimE
         .fold(0.0, f64::max);
     // With the intercept dropped the deployed map's training errors differ from the fit's:
     // recompute them from the deployed map.
-    let (train_mse, train_max_abs) = if cfg.training.intercept == crate::config::Intercept::Dropped {
+    let (train_mse, train_max_abs) = if cfg.training.intercept == crate::config::Intercept::Dropped
+    {
         let n = training_errors.len().max(1) as f64;
         (
             training_errors

@@ -113,7 +113,12 @@ mod tests {
         let mut sq = 0.0;
         for w in xs.windows(2) {
             let (a, b) = (w[0], w[1]);
-            let d = [b[0] - a[0] - dt * a[1], b[1] - a[1], b[2] - a[2] - dt * a[3], b[3] - a[3]];
+            let d = [
+                b[0] - a[0] - dt * a[1],
+                b[1] - a[1],
+                b[2] - a[2] - dt * a[3],
+                b[3] - a[3],
+            ];
             sq += d.iter().map(|v| v * v).sum::<f64>();
         }
         let std = (sq / (4.0 * (xs.len() - 1) as f64)).sqrt();

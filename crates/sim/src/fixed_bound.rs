@@ -159,7 +159,13 @@ pub fn design(
             phi_xe_full_l1: phi_full,
             search: Vec::new(),
             solves: Some(1),
-            eps_e: Some(cfg.synthesis.fixed_bound.clone().unwrap_or_default().sensor_weight),
+            eps_e: Some(
+                cfg.synthesis
+                    .fixed_bound
+                    .clone()
+                    .unwrap_or_default()
+                    .sensor_weight,
+            ),
             structure,
             diagnosis: (!notes.is_empty()).then(|| notes.join("; ")),
             seconds: t0.elapsed().as_secs_f64(),
@@ -198,8 +204,8 @@ mod tests {
         cfg.training.input_scaling = crate::config::InputScale::Dt;
         let mut fb = FixedBoundSettings::default();
         let settings = solver_settings(&cfg);
+        cfg.synthesis.fixed_bound = Some(fb.clone());
         let nominal = |kind| {
-            cfg.synthesis.fixed_bound = Some(fb.clone());
             let s = synthesize(&problem(&cfg, kind).unwrap(), &settings).unwrap();
             s.response.unwrap()
         };
@@ -212,15 +218,28 @@ mod tests {
             .unwrap()
             .response
             .unwrap();
-        let r2 = synthesize(&problem(&cfg, ControllerKind::RobustLqg).unwrap(), &settings)
-            .unwrap()
-            .response
-            .unwrap();
+        let r2 = synthesize(
+            &problem(&cfg, ControllerKind::RobustLqg).unwrap(),
+            &settings,
+        )
+        .unwrap()
+        .response
+        .unwrap();
         // Recomputed from the taps, independently of the synthesis' own report.
-        assert!(r1.phi_xe_l1() <= fb.l1_bound * (1.0 + 1e-6), "{}", r1.phi_xe_l1());
-        assert!(r1.phi_xe_l1() >= fb.l1_bound * (1.0 - 1e-3), "L1 bound does not bind");
+        assert!(
+            r1.phi_xe_l1() <= fb.l1_bound * (1.0 + 1e-6),
+            "{}",
+            r1.phi_xe_l1()
+        );
+        assert!(
+            r1.phi_xe_l1() >= fb.l1_bound * (1.0 - 1e-3),
+            "L1 bound does not bind"
+        );
         let t2 = transpose_l1(&r2);
         assert!(t2 <= fb.lqg_bound * (1.0 + 1e-6), "{t2}");
-        assert!(t2 >= fb.lqg_bound * (1.0 - 1e-3), "transpose bound does not bind");
+        assert!(
+            t2 >= fb.lqg_bound * (1.0 - 1e-3),
+            "transpose bound does not bind"
+        );
     }
 }

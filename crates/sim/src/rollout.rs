@@ -30,10 +30,10 @@
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use sightline_robust::SafeSet;
-use rand_distr::{Distribution, StandardNormal};
 use sightline_vision::{BlurryCircleCamera, LinearMap};
 
 use crate::config::{ReferenceSettings, RolloutSettings, TrackingNorm};

@@ -31,9 +31,11 @@
 //! smallest `gamma_min`, the smallest achievable left-hand side of its robustness row over the
 //! candidates when it is not ([`min_robustness_lhs`]: how far the condition is missed); per
 //! controller its certificate under the data-derived model, the median worst tracking error
-//! and the share of rollouts that **fail**: leave the camera's field of view, diverge, or go
-//! farther than `fail_distance` (inf-norm, world units; default a tenth of the field of view's
-//! x-width) from every training position, the training data's neighbourhood.
+//! and the share of rollouts that **fail**: leave the camera's field of view, diverge, or leave
+//! the training data's neighbourhood: get farther from every training position (inf-norm) than
+//! where they started plus `fail_distance` (world units; default a tenth of the field of view's
+//! x-width). The start is discounted because random initial states may begin away from the
+//! data; what fails is a loop that drives the state *away* from it.
 //!
 //! `cells.csv` holds no timing, so a run, and shards merged by [`merge`], give byte-identical
 //! files.
@@ -95,12 +97,10 @@ pub struct Shard {
 impl Shard {
     /// Parses `I/N` (`1 <= I <= N`).
     pub fn parse(text: &str) -> Result<Self, SimError> {
-        let bad = || {
-            SimError::InvalidConfig {
-                field: "--shard",
-                value: text.to_string(),
-                fix: "I/N with integers 1 <= I <= N, e.g. 1/4".into(),
-            }
+        let bad = || SimError::InvalidConfig {
+            field: "--shard",
+            value: text.to_string(),
+            fix: "I/N with integers 1 <= I <= N, e.g. 1/4".into(),
         };
         let (a, b) = text.split_once('/').ok_or_else(bad)?;
         let index: usize = a.trim().parse().map_err(|_| bad())?;
@@ -465,7 +465,8 @@ pub struct CellRow {
     pub worst_tracking_median: f64,
     /// Median over rollouts of the worst perception error.
     pub worst_perception_median: f64,
-    /// Share of rollouts that fail (view, divergence, or farther than `fail_distance`).
+    /// Share of rollouts that fail (view, divergence, or `fail_distance` farther from the data
+    /// than at the start).
     pub fail_share: f64,
     /// Share of rollouts that leave the field of view.
     pub left_view_share: f64,
@@ -648,9 +649,10 @@ pub fn run_cell(cell: &PlannedCell, fail_distance: f64) -> Result<Vec<CellRow>, 
         let fails = traces
             .iter()
             .filter(|t| {
+                let start = t.distance.first().copied().unwrap_or(0.0);
                 t.left_view_at.is_some()
                     || t.stopped_at.is_some()
-                    || t.worst_distance() > fail_distance
+                    || t.worst_distance() > start + fail_distance
             })
             .count();
         let left = traces.iter().filter(|t| t.left_view_at.is_some()).count();
@@ -677,9 +679,7 @@ pub fn run_cell(cell: &PlannedCell, fail_distance: f64) -> Result<Vec<CellRow>, 
             certified_gamma: cert.and_then(|c| c.gamma).unwrap_or(f64::NAN),
             condition_lhs: cert.map_or(f64::NAN, |c| c.condition_lhs),
             worst_tracking_median: median(traces.iter().map(|t| t.worst_tracking()).collect()),
-            worst_perception_median: median(
-                traces.iter().map(|t| t.worst_perception()).collect(),
-            ),
+            worst_perception_median: median(traces.iter().map(|t| t.worst_perception()).collect()),
             fail_share: if traces.is_empty() {
                 f64::NAN
             } else {
@@ -748,8 +748,8 @@ fn read_record(dir: &Path) -> Result<(SweepRecord, Vec<CellRow>), SimError> {
     };
     let rec_text = std::fs::read_to_string(dir.join("sweep.json"))
         .map_err(|e| bad(format!("a sweep output directory with sweep.json ({e})")))?;
-    let record: SweepRecord = serde_json::from_str(&rec_text)
-        .map_err(|e| bad(format!("a readable sweep.json ({e})")))?;
+    let record: SweepRecord =
+        serde_json::from_str(&rec_text).map_err(|e| bad(format!("a readable sweep.json ({e})")))?;
     let csv = std::fs::read_to_string(dir.join("cells.csv"))
         .map_err(|e| bad(format!("a sweep output directory with cells.csv ({e})")))?;
     let mut lines = csv.lines();
@@ -1075,8 +1075,9 @@ mod tests {
         assert_eq!(field_of(e), "axes.values");
         let e = plan("axes = []").unwrap_err();
         assert_eq!(field_of(e), "axes");
-        let e = plan("[set]\nrollouts.count = 0\n[[axes]]\nname = \"camera.sigma\"\nvalues = [0.3]")
-            .unwrap_err();
+        let e =
+            plan("[set]\nrollouts.count = 0\n[[axes]]\nname = \"camera.sigma\"\nvalues = [0.3]")
+                .unwrap_err();
         assert_eq!(field_of(e), "set");
         for s in ["3/2", "0/2", "1/0", "x", "1/2/3"] {
             assert_eq!(field_of(Shard::parse(s).unwrap_err()), "--shard", "{s}");

@@ -50,15 +50,32 @@ fn shards_merge_to_the_same_cells_csv_as_one_run() {
     assert_eq!(one.rows.len(), 8);
     let s1 = tmp.path().join("s1");
     let s2 = tmp.path().join("s2");
-    let a = run_sweep(&plan, Some(Shard::parse("1/2").unwrap()), &s1, false, vec![]).unwrap();
-    let b = run_sweep(&plan, Some(Shard::parse("2/2").unwrap()), &s2, false, vec![]).unwrap();
+    let a = run_sweep(
+        &plan,
+        Some(Shard::parse("1/2").unwrap()),
+        &s1,
+        false,
+        vec![],
+    )
+    .unwrap();
+    let b = run_sweep(
+        &plan,
+        Some(Shard::parse("2/2").unwrap()),
+        &s2,
+        false,
+        vec![],
+    )
+    .unwrap();
     assert_eq!((a.cells, b.cells), (1, 1));
     let merged = tmp.path().join("merged");
     // Inputs in either order.
     merge(&[s2.clone(), s1.clone()], &merged, false, vec![]).unwrap();
     let want = std::fs::read(all.join("cells.csv")).unwrap();
     let got = std::fs::read(merged.join("cells.csv")).unwrap();
-    assert_eq!(String::from_utf8_lossy(&got), String::from_utf8_lossy(&want));
+    assert_eq!(
+        String::from_utf8_lossy(&got),
+        String::from_utf8_lossy(&want)
+    );
     for f in [
         "sweep.json",
         "manifest.json",
@@ -73,6 +90,12 @@ fn shards_merge_to_the_same_cells_csv_as_one_run() {
         assert!(all.join(f).exists(), "{f}");
     }
     // Overlapping inputs are refused, and an existing output is protected without --force.
-    assert!(merge(&[s1.clone(), all.clone()], &tmp.path().join("bad"), false, vec![]).is_err());
+    assert!(merge(
+        &[s1.clone(), all.clone()],
+        &tmp.path().join("bad"),
+        false,
+        vec![]
+    )
+    .is_err());
     assert!(run_sweep(&plan, None, &all, false, vec![]).is_err());
 }

@@ -394,9 +394,7 @@ impl Camera for BlurryCircleCamera {
             if std > 0.0 {
                 let scale = match self.config.noise_scale {
                     NoiseScale::Absolute => 1.0,
-                    NoiseScale::RelativeToMax => {
-                        out.iter().copied().fold(0.0f32, f32::max) as f64
-                    }
+                    NoiseScale::RelativeToMax => out.iter().copied().fold(0.0f32, f32::max) as f64,
                 };
                 add_gaussian_noise(rng, std * scale, out);
             }
@@ -452,7 +450,11 @@ impl BlurryCircleCamera {
         let inv = 1.0 / (hi - lo);
         let scaled = hi > lo && inv.is_finite();
         for (o, &v) in out.iter_mut().zip(&img) {
-            *o = if scaled { ((v - lo) * inv) as f32 } else { v as f32 };
+            *o = if scaled {
+                ((v - lo) * inv) as f32
+            } else {
+                v as f32
+            };
         }
         Ok(())
     }
@@ -845,7 +847,9 @@ mod tests {
         // is still finite and brightest at the nearest edge (column n - 1).
         cam.render(&[1.5, 0.0], None, &mut out).unwrap();
         assert!(out.iter().all(|v| v.is_finite()));
-        let brightest = (0..n * n).max_by(|&a, &b| out[a].total_cmp(&out[b])).unwrap();
+        let brightest = (0..n * n)
+            .max_by(|&a, &b| out[a].total_cmp(&out[b]))
+            .unwrap();
         assert_eq!(brightest % n, n - 1);
         assert_eq!(out[brightest], 1.0);
         // Where the range's inverse would overflow, the image is flat and finite, not NaN.
