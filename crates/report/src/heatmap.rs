@@ -136,9 +136,10 @@ impl HeatMap {
             .margin(10)
             .x_label_area_size(60)
             .y_label_area_size(90)
+            // A segmented `a..b` has the `b - a + 1` segments `a..=b`.
             .build_cartesian_2d(
-                (0..nx as i32).into_segmented(),
-                (0..ny as i32).into_segmented(),
+                (0..nx as i32 - 1).into_segmented(),
+                (0..ny as i32 - 1).into_segmented(),
             )
             .map_err(backend_err)?;
         // Segment centres carry the labels (the axes are categorical).
