@@ -42,8 +42,9 @@ fn presets_parse_and_round_trip() {
     let r = a.reference.at(199);
     assert!((r[0] - 0.3).abs() < 1e-12 && r[1].abs() < 1e-12);
     let fb = a.synthesis.fixed_bound.as_ref().unwrap();
-    // 1 / (wc + Ld + wc) and 1 / (wc + sqrt(2) (Ld + wc)) of the authors' notebook.
-    assert!((fb.l1_bound - 1.0 / 0.7).abs() < 1e-3);
+    // 1 / (wc + Ld + wc) and 1 / (wc + sqrt(2) (Ld + wc)) of the authors' notebook, rounded to
+    // two decimals as the issue states them (1.4286 -> 1.43, 2.6357 -> 2.64).
+    assert!((fb.l1_bound - 1.0 / 0.7).abs() < 5e-3);
     assert!((fb.lqg_bound - 1.0 / (0.04 + 2f64.sqrt() * 0.24)).abs() < 1e-2);
     // The default preset is the default.
     assert_eq!(preset("synthetic-default.toml"), SyntheticConfig::default());
