@@ -27,17 +27,20 @@ pub mod dashboard;
 pub mod data;
 pub mod error;
 pub mod error_model;
+pub mod explore;
 /// The fast FIR step, which lives with the realisation in [`sightline_sls::fast_fir`];
 /// re-exported here so `sightline_sim::fir::*` keeps working.
 pub mod fir {
     pub use sightline_sls::fast_fir::*;
 }
+pub mod fixed_bound;
 pub mod perception;
 pub mod pipeline;
 pub mod progress;
 pub mod report;
 pub mod rollout;
 pub mod summary;
+pub mod sweep;
 pub mod vo;
 
 use std::path::Path;
@@ -123,17 +126,13 @@ pub type SyntheticSummary = ExperimentSummary<SyntheticConfig, DataSummary>;
 /// test points uniform over the field of view.
 pub struct SyntheticScenario<'a> {
     cfg: &'a SyntheticConfig,
-    circle: sightline_vision::CircleReference,
 }
 
 impl<'a> SyntheticScenario<'a> {
     /// The scenario of a (validated) configuration.
     pub fn new(cfg: &'a SyntheticConfig) -> Result<Self, SimError> {
         cfg.validate()?;
-        Ok(Self {
-            cfg,
-            circle: cfg.reference.to_circle(),
-        })
+        Ok(Self { cfg })
     }
 }
 
@@ -152,7 +151,11 @@ impl Scenario for SyntheticScenario<'_> {
     }
 
     fn reference(&self) -> &dyn Reference {
-        &self.circle
+        &self.cfg.reference
+    }
+
+    fn initial_state(&self) -> Option<State> {
+        self.cfg.training.initial_state
     }
 
     fn train_label(&self) -> &'static str {

@@ -60,6 +60,15 @@ pub trait Reference: Sync {
     fn period(&self) -> usize;
 }
 
+impl Reference for crate::config::ReferenceSettings {
+    fn at(&self, k: usize) -> Position {
+        crate::config::ReferenceSettings::at(self, k)
+    }
+    fn period(&self) -> usize {
+        self.repeat_steps()
+    }
+}
+
 impl Reference for CircleReference {
     fn at(&self, k: usize) -> Position {
         CircleReference::at(self, k)
@@ -363,6 +372,11 @@ pub trait Scenario: Sync {
         let _ = trained;
         None
     }
+    /// The centre `x0` of Gaussian initial rollout states (`rollouts.initial_state_std > 0`);
+    /// `None` (default): at rest on `r_0`.
+    fn initial_state(&self) -> Option<State> {
+        None
+    }
 }
 
 /// Stage 1's result of a scenario.
@@ -465,6 +479,8 @@ pub fn run_stages<S: Scenario>(scenario: &S, progress: bool) -> Result<StagesOf<
         map: &trained.map,
         safe_set: &em.safe_set,
         reference: scenario.reference(),
+        input_gain: core.design.input_scaling.gain(core.design.dt),
+        initial_state: scenario.initial_state(),
         settings: core.rollouts,
         dt: core.design.dt,
         seed: core.seeds.rollouts,
