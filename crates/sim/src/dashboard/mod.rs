@@ -348,6 +348,7 @@ impl DashboardConfig {
     pub fn design_settings(&self) -> DesignSettings {
         DesignSettings {
             dt: self.training.dt,
+            input_scaling: crate::config::InputScale::Unit,
             synthesis: self.synthesis.clone(),
         }
     }
