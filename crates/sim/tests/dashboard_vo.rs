@@ -76,7 +76,10 @@ fn vo_pipeline_runs_end_to_end_with_consistent_counts() {
             .iter()
             .any(|d| d.kind == c.kind && d.status.has_solution());
         assert_eq!(c.rollouts, if designed { 2 } else { 0 }, "{:?}", c.kind);
-        if matches!(c.kind, ControllerKind::NominalL1 | ControllerKind::NominalLqg) {
+        if matches!(
+            c.kind,
+            ControllerKind::NominalL1 | ControllerKind::NominalLqg
+        ) {
             assert_eq!(c.rollouts, 2, "{:?}", c.kind);
         }
         let by_reason: usize = c.failure_reasons.values().sum();

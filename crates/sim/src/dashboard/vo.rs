@@ -151,7 +151,7 @@ impl VoMap {
                 let c = l.pose.camera_center();
                 let cf = self.database.frames()[l.frame].pose.camera_center();
                 let off = (c - cf).norm();
-                if !(off <= self.max_offset_from_frame) {
+                if off.is_nan() || off > self.max_offset_from_frame {
                     return Ok(Measurement::Failed(PerceptionFailure::NoMeasurement {
                         reason: format!(
                             "pose {off:.1} m from its database frame {} (perceptual alias)",
