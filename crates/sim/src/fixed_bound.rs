@@ -106,6 +106,46 @@ pub fn problem(cfg: &DesignSettings, kind: ControllerKind) -> Result<SynthesisPr
     )?)
 }
 
+/// Most problems kept by [`synthesize_once`] (beyond it the store starts afresh).
+const STORE_LIMIT: usize = 64;
+
+/// `synthesize(problem, settings)`, solved once per process for each distinct problem.
+///
+/// A fixed-bound design does not depend on the data (only on `dt`, `B`, the horizon, the bounds
+/// and weights), so a sweep over camera, reference or data settings would otherwise solve the
+/// same four problems in every cell. The key is the problem and the solver settings as JSON
+/// (every `f64` printed exactly); the solve is deterministic, so a stored result is the result a
+/// fresh solve gives. Two threads that miss at once both solve (no waiting inside the rayon
+/// pool); failed solves are not stored.
+pub fn synthesize_once(
+    problem: &SynthesisProblem,
+    settings: &sightline_sls::SolverSettings,
+) -> Result<sightline_sls::Synthesis, SimError> {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    static STORE: OnceLock<Mutex<HashMap<String, sightline_sls::Synthesis>>> = OnceLock::new();
+    let key = serde_json::to_string(&(problem, settings)).map_err(|source| SimError::Json {
+        what: "fixed-bound synthesis key",
+        source,
+    })?;
+    let store = STORE.get_or_init(Default::default);
+    let hit = store
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .get(&key)
+        .cloned();
+    if let Some(s) = hit {
+        return Ok(s);
+    }
+    let s = synthesize(problem, settings)?;
+    let mut m = store.lock().unwrap_or_else(|p| p.into_inner());
+    if m.len() >= STORE_LIMIT {
+        m.clear();
+    }
+    m.insert(key, s.clone());
+    Ok(s)
+}
+
 /// Designs one controller of the fixed-bound family; its certificate (Theorem 4.1) is the one
 /// of the data-derived error model `em`, like every design of the crate.
 pub fn design(
@@ -115,7 +155,7 @@ pub fn design(
 ) -> Result<Design, SimError> {
     let t0 = std::time::Instant::now();
     let sp = problem(cfg, kind)?;
-    let s = synthesize(&sp, &solver_settings(cfg))?;
+    let s = synthesize_once(&sp, &solver_settings(cfg))?;
     let cert_problem = robust_problem(cfg, em.model, &em.task, RobustObjective::L1)?;
     let mut notes = Vec::new();
     for c in &s.constraints {
@@ -242,5 +282,27 @@ mod tests {
             t2 >= fb.lqg_bound * (1.0 - 1e-3),
             "transpose bound does not bind"
         );
+        // A stored solve is the fresh solve (the key holds every number of the problem).
+        let p = problem(&cfg, ControllerKind::RobustL1).unwrap();
+        let first = synthesize_once(&p, &settings).unwrap();
+        let again = synthesize_once(&p, &settings).unwrap();
+        assert_eq!(first.response.as_ref(), Some(&r1));
+        assert_eq!(again.response, first.response);
+        // A different bound is a different problem: twice the bound does not bind (it is
+        // above the nominal design's 1/0.9), so its solve is not the stored one.
+        let mut other = cfg.clone();
+        other.synthesis.fixed_bound = Some(FixedBoundSettings {
+            l1_bound: 2.0 * fb.l1_bound,
+            ..fb.clone()
+        });
+        let q = synthesize_once(
+            &problem(&other, ControllerKind::RobustL1).unwrap(),
+            &settings,
+        )
+        .unwrap()
+        .response
+        .unwrap();
+        assert!(q.phi_xe_l1() <= 2.0 * fb.l1_bound * (1.0 + 1e-6));
+        assert!(q.phi_xe_l1() > fb.l1_bound * 1.01, "{}", q.phi_xe_l1());
     }
 }
