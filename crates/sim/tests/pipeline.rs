@@ -299,6 +299,8 @@ fn leaving_the_field_of_view_is_recorded_not_fatal() {
             map: &pixel_map,
             safe_set: &safe,
             reference: &circle,
+            input_gain: 1.0,
+            initial_state: None,
             settings: &settings,
             dt: 0.1,
             seed: 1,
