@@ -304,6 +304,10 @@ enum Command {
         /// --serve: duration of the concurrent phase in seconds.
         #[arg(long, default_value_t = 60.0, requires = "serve")]
         seconds: f64,
+        /// Time the convolutional perception map (features per second at the working resolution
+        /// on all cores, and a whole fit on 30,000 dense dashboard frames; `--quick`: 3,000).
+        #[arg(long, conflicts_with = "closed_loop")]
+        cnn: bool,
     },
     /// Serve a saved controller to another program's loop over line-delimited JSON.
     Serve {
@@ -722,12 +726,16 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             steps,
             clients,
             seconds,
+            cnn,
         } => {
             if runs == 0 {
                 return Err(CliError::Usage("--runs must be at least 1".into()));
             }
             if render_bench {
                 return render::bench_command(width, height, frames, scaling, json);
+            }
+            if cnn {
+                return sightline::commands::cnn::bench(runs, quick, json);
             }
             if audit_bench {
                 return bench_audit(runs, json);

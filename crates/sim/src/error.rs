@@ -64,6 +64,9 @@ pub enum SimError {
     /// An error of the dashboard world (scene settings, camera, rendering, recorded frames).
     #[error(transparent)]
     Scene(#[from] sightline_scene::SceneError),
+    /// An error of the convolutional features or their map.
+    #[error(transparent)]
+    ConvFeat(#[from] sightline_convfeat::ConvFeatError),
     /// An error writing the report (including refusal to overwrite results without `force`).
     #[error(transparent)]
     Report(#[from] ReportError),

@@ -21,6 +21,7 @@
 #![warn(missing_docs)]
 
 pub mod bench;
+pub mod cnn;
 pub mod config;
 pub mod controllers;
 pub mod dashboard;

@@ -3,6 +3,7 @@
 pub mod audit;
 pub mod bench;
 pub mod certify;
+pub mod cnn;
 pub mod controller_file;
 pub mod export;
 pub mod necessity;
