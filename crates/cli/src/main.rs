@@ -44,7 +44,7 @@ enum Experiment {
     /// The dashboard camera world: the vehicle driven around the street scene's loop, frames
     /// rendered from its state, read by a perception map (Figure 3 (b), (c)).
     Dashboard {
-        /// The perception map (overrides `map.kind` of the config): oracle.
+        /// The perception map (overrides `map.kind` of the config): oracle, cnn.
         #[arg(long)]
         map: Option<String>,
         /// Output directory (default: out/dashboard-MAP).
@@ -308,6 +308,14 @@ enum Command {
         /// on all cores, and a whole fit on 30,000 dense dashboard frames; `--quick`: 3,000).
         #[arg(long, conflicts_with = "closed_loop")]
         cnn: bool,
+        /// --cnn: instead, the error profile against the distance to the training data for
+        /// each filter count of a comma-separated list (e.g. 8,16,32,64).
+        #[arg(long, value_name = "K1,K2,..", requires = "cnn")]
+        cnn_filters: Option<String>,
+        /// --cnn: the map's settings, a `[map.cnn]` table as its own TOML file (the
+        /// `reproduce dashboard` defaults when omitted).
+        #[arg(long, value_name = "FILE", requires = "cnn")]
+        cnn_config: Option<PathBuf>,
     },
     /// Serve a saved controller to another program's loop over line-delimited JSON.
     Serve {
@@ -727,6 +735,8 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             clients,
             seconds,
             cnn,
+            cnn_filters,
+            cnn_config,
         } => {
             if runs == 0 {
                 return Err(CliError::Usage("--runs must be at least 1".into()));
@@ -734,8 +744,16 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             if render_bench {
                 return render::bench_command(width, height, frames, scaling, json);
             }
+            if let Some(list) = cnn_filters {
+                return sightline::commands::cnn::filters(
+                    &list,
+                    quick,
+                    cnn_config.as_deref(),
+                    json,
+                );
+            }
             if cnn {
-                return sightline::commands::cnn::bench(runs, quick, json);
+                return sightline::commands::cnn::bench(runs, quick, cnn_config.as_deref(), json);
             }
             if audit_bench {
                 return bench_audit(runs, json);

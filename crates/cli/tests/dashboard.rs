@@ -177,3 +177,100 @@ fn bad_config_values_exit_2_before_any_work() {
         .unwrap();
     assert_eq!(again.stdout, printed.stdout);
 }
+
+const TINY_CNN: &str = r#"
+[map.cnn]
+validation_frames = 60
+holdout_frames = 40
+[map.cnn.camera]
+width = 24
+height = 18
+supersample = 1
+[map.cnn.data]
+frames = 300
+[map.cnn.features]
+filters = 8
+dictionary_patches = 4000
+[error_model]
+radius = 0.05
+grid_points_per_axis = 3
+max_slope_points = 6
+test_points = 20
+[synthesis]
+horizon = 40
+[rollouts]
+count = 2
+steps = 30
+[output]
+contact_sheet_frames = 0
+"#;
+
+fn cnn_run(cfg: &Path, out: &Path) -> Output {
+    Command::new(bin())
+        .args(["reproduce", "dashboard", "--map", "cnn", "--config"])
+        .arg(cfg)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
+/// A tiny `--map cnn` run: the common outputs plus the fitted map (reloaded and matching the
+/// reported size) and the training frames (.npz with the configured shapes), the map's summary in
+/// results.json, and the loop rendered at the working resolution.
+#[test]
+fn tiny_cnn_run_writes_the_map_and_its_training_frames() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("tiny.toml");
+    std::fs::write(&cfg, TINY_CNN).unwrap();
+    let out = tmp.path().join("run");
+    let o = cnn_run(&cfg, &out);
+    // Exit 0, or 1 when a certificate is violated (a result, reported): never a crash.
+    assert!(matches!(o.status.code(), Some(0 | 1)), "{}", stderr(&o));
+    for f in [
+        "manifest.json",
+        "results.json",
+        "summary.json",
+        "error_profile.png",
+        "tracking_error.csv",
+        "cnn_map.json",
+        "training_frames.npz",
+    ] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    let res: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(res["data"]["map"], "cnn");
+    let d = &res["data"]["details"];
+    assert_eq!(d["filters"], 8);
+    assert_eq!(d["feature_len"], 8 * 4 * 4);
+    assert_eq!(res["data"]["camera"]["width"], 24);
+    assert_eq!(res["data"]["training_samples"], 300);
+    let map = std::fs::read_to_string(out.join("cnn_map.json")).unwrap();
+    assert!(map.contains("sightline-convfeat-map"));
+    let man = std::fs::read_to_string(out.join("manifest.json")).unwrap();
+    assert!(man.contains("cnn_map.json") && man.contains("training_frames.npz"));
+    // The npz: images (300, 18, 24) uint8, read with the vision crate's reader.
+    let file = std::fs::File::open(out.join("training_frames.npz")).unwrap();
+    let mut npz = ndarray_npy::NpzReader::new(file).unwrap();
+    let images: ndarray::Array3<u8> = npz.by_name("images").unwrap();
+    assert_eq!(images.dim(), (300, 18, 24));
+}
+
+#[test]
+fn bad_cnn_values_exit_2_naming_the_field() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (text, field) in [
+        ("[map.cnn.data]\nband = -1.0\n", "map.cnn.data.band"),
+        ("[map.cnn.camera]\nwidth = 4\n", "map.cnn.camera.width"),
+        ("[map.cnn.features]\nfilters = 0\n", "features.filters"),
+    ] {
+        let cfg = tmp.path().join("bad.toml");
+        std::fs::write(&cfg, text).unwrap();
+        let out = tmp.path().join("never");
+        let o = cnn_run(&cfg, &out);
+        assert_eq!(o.status.code(), Some(2), "{field}: {}", stderr(&o));
+        assert!(stderr(&o).contains(field), "{field}: {}", stderr(&o));
+        assert!(!out.exists());
+    }
+}

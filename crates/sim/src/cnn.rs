@@ -1,15 +1,17 @@
-//! The convolutional perception map on the dashboard camera (Figure 3(c)): dense posed training
-//! frames around the reference loop, the Coates and Ng features of `sightline-convfeat`, a ridge
-//! readout to position and heading, and its offline error profile.
+//! The convolutional perception map's data on the dashboard camera (Figure 3(c)): dense posed
+//! frames around the reference loop at the map's working resolution, the Coates and Ng features
+//! of `sightline-convfeat`, a ridge readout to position and heading (`cos`, `sin`), and the
+//! benchmark `sightline bench --cnn`. The map in the closed loop is
+//! [`crate::dashboard::cnn`].
 //!
 //! # Training data
 //! The paper: "For the CNN, we collect a dense set of training examples around the reference".
 //! Frame `i` of `N` ([`DenseDataSettings`]) is taken at the reference loop's phase
 //! `phi_i = 2 pi (i + u_i) / N` (stratified, so the loop is covered evenly), displaced sideways
 //! by `d_i ~ U[-band, band]` (state units, along the loop's outward normal) with heading
-//! `phi_i + h_i`, `h_i ~ U[-spread, spread]` (the tangent plus a spread); `u_i, d_i, h_i` come from
-//! `ChaCha8Rng::seed_from_u64(seed)` on stream `i`. The state is
-//! `[p1, s cos(heading), p2, s sin(heading)]` (speed `s` only fixes the heading through
+//! `phi_i + h_i`, `h_i ~ U[-spread, spread]` (the tangent plus a spread); `u_i, d_i, h_i` come
+//! from `ChaCha8Rng::seed_from_u64(seed)` on stream `i`. The state is
+//! `[p1, s cos(heading), p2, s sin(heading)]` (the speed `s` only fixes the heading through
 //! `atan2(v2, v1)`), the label `[p1, p2, cos(heading), sin(heading)]`.
 //!
 //! # Why render small with supersampling
@@ -21,6 +23,7 @@
 
 use std::fs::File;
 use std::path::Path;
+use std::time::Instant;
 
 use ndarray::{Array2, Array3};
 use ndarray_npy::{NpzReader, NpzWriter};
@@ -28,42 +31,34 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use sightline_convfeat::{ConvMapSettings, ImageStack};
+use sightline_convfeat::{
+    ConvMap, ConvMapFit, ConvMapSettings, FeatureSettings, ImageStack, ReadoutSettings,
+};
 use sightline_scene::{render_into, CameraSpec, Frame, PlantToPose, Pose, Scene, SceneSettings};
 
+use crate::config::derived_seed;
 use crate::error::{invalid, SimError};
-
-fn scene_err(e: sightline_scene::SceneError) -> SimError {
-    SimError::Stage {
-        stage: "scene",
-        message: e.to_string(),
-    }
-}
+use crate::pipeline::{Position, State};
 
 /// How the dense training frames are drawn (module docs).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DenseDataSettings {
-    /// Number of frames `N` \[30000\].
+    /// Number of training frames `N` \[30000\] (the paper: "approximately 30000").
     pub frames: usize,
-    /// Half-width of the band around the loop, state units \[0.1\] (4 m at 40 m per unit).
+    /// Half-width of the band around the loop, state units \[0.025: 1 m at 40 m per unit, the
+    /// scale of the LQR perturbation of the other dashboard maps' training data\].
     pub band: f64,
-    /// Half-width of the heading spread around the tangent, degrees \[10\].
+    /// Half-width of the heading spread around the loop's tangent, degrees \[3\].
     pub heading_spread_degrees: f64,
-    /// Speed of the training states, state units per second \[0.3\] (sets only the heading).
-    pub speed: f64,
-    /// Seed.
-    pub seed: u64,
 }
 
 impl Default for DenseDataSettings {
     fn default() -> Self {
         Self {
             frames: 30_000,
-            band: 0.1,
-            heading_spread_degrees: 10.0,
-            speed: 0.3,
-            seed: 0,
+            band: 0.025,
+            heading_spread_degrees: 3.0,
         }
     }
 }
@@ -71,30 +66,37 @@ impl Default for DenseDataSettings {
 impl DenseDataSettings {
     /// Checks every field.
     pub fn validate(&self) -> Result<(), SimError> {
-        if self.frames < 2 {
-            return Err(invalid("cnn.data.frames", self.frames, "an integer >= 2"));
+        if !(2..=200_000).contains(&self.frames) {
+            return Err(invalid(
+                "map.cnn.data.frames",
+                self.frames,
+                "an integer in 2..=200000",
+            ));
         }
         if !(self.band.is_finite() && self.band >= 0.0) {
-            return Err(invalid("cnn.data.band", self.band, "a finite number >= 0"));
+            return Err(invalid(
+                "map.cnn.data.band",
+                self.band,
+                "a finite number >= 0 (state units)",
+            ));
         }
         if !(self.heading_spread_degrees.is_finite()
             && (0.0..=90.0).contains(&self.heading_spread_degrees))
         {
             return Err(invalid(
-                "cnn.data.heading_spread_degrees",
+                "map.cnn.data.heading_spread_degrees",
                 self.heading_spread_degrees,
                 "a number in [0, 90]",
             ));
-        }
-        if !(self.speed.is_finite() && self.speed > 0.0) {
-            return Err(invalid("cnn.data.speed", self.speed, "a finite number > 0"));
         }
         Ok(())
     }
 }
 
-/// The camera of the map: CARLA's dashboard camera at the working resolution, supersampled.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The map's camera: CARLA's dashboard camera at the working resolution, supersampled. With
+/// `--map cnn` the closed loop renders its frames with this camera too (the map reads nothing
+/// else).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct WorkingCamera {
     /// Width in pixels \[64\].
@@ -103,8 +105,6 @@ pub struct WorkingCamera {
     pub height: u32,
     /// Samples per pixel and axis \[2\].
     pub supersample: u32,
-    /// Seed of the procedural town \[0\].
-    pub scene_seed: u64,
 }
 
 impl Default for WorkingCamera {
@@ -113,18 +113,128 @@ impl Default for WorkingCamera {
             width: 64,
             height: 48,
             supersample: 2,
-            scene_seed: 0,
         }
     }
 }
 
 impl WorkingCamera {
-    /// The camera spec (validated).
-    pub fn spec(&self) -> Result<CameraSpec, SimError> {
-        let c =
-            CameraSpec::carla_dashboard(self.width, self.height).with_supersample(self.supersample);
-        c.validate().map_err(scene_err)?;
-        Ok(c)
+    /// The camera spec (not validated).
+    pub fn spec(&self) -> CameraSpec {
+        CameraSpec::carla_dashboard(self.width, self.height).with_supersample(self.supersample)
+    }
+
+    /// Checks the size (8..=800 pixels wide, 6..=600 high) and the supersampling (1..=8).
+    pub fn validate(&self) -> Result<(), SimError> {
+        if !(8..=800).contains(&self.width) {
+            return Err(invalid(
+                "map.cnn.camera.width",
+                self.width,
+                "an integer in 8..=800",
+            ));
+        }
+        if !(6..=600).contains(&self.height) {
+            return Err(invalid(
+                "map.cnn.camera.height",
+                self.height,
+                "an integer in 6..=600",
+            ));
+        }
+        if !(1..=8).contains(&self.supersample) {
+            return Err(invalid(
+                "map.cnn.camera.supersample",
+                self.supersample,
+                "an integer in 1..=8",
+            ));
+        }
+        self.spec().validate()?;
+        Ok(())
+    }
+}
+
+/// Settings of the convolutional map (`[map.cnn]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CnnSettings {
+    /// The working camera.
+    pub camera: WorkingCamera,
+    /// Dense training frames.
+    pub data: DenseDataSettings,
+    /// Validation frames (drawn like the training frames, another seed) on which the ridge
+    /// regularisation is chosen \[3000\].
+    pub validation_frames: usize,
+    /// Hold-out positions (drawn like the training positions, another seed; rendered at the
+    /// loop's tangent heading) for the error profile near the data \[2000\].
+    pub holdout_frames: usize,
+    /// Features as Coates and Ng (`features.seed` is added to the run's derived seed)
+    /// \[6 x 6 patches, `K = 32`, ReLU, max pooling over a 6 x 8 grid: 1,536 features\].
+    pub features: FeatureSettings,
+    /// Ridge readout (the `lambda` grid).
+    pub readout: ReadoutSettings,
+    /// Write the training frames as `training_frames.npz` (uint8 images, about 3 KB per frame
+    /// at 64 x 48) \[true\].
+    pub save_training_data: bool,
+}
+
+impl Default for CnnSettings {
+    fn default() -> Self {
+        Self {
+            camera: WorkingCamera::default(),
+            data: DenseDataSettings::default(),
+            validation_frames: 3000,
+            holdout_frames: 2000,
+            features: FeatureSettings {
+                pooling: [6, 8],
+                ..FeatureSettings::default()
+            },
+            readout: ReadoutSettings::default(),
+            save_training_data: true,
+        }
+    }
+}
+
+impl CnnSettings {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), SimError> {
+        self.camera.validate()?;
+        self.data.validate()?;
+        if !(2..=100_000).contains(&self.validation_frames) {
+            return Err(invalid(
+                "map.cnn.validation_frames",
+                self.validation_frames,
+                "an integer in 2..=100000",
+            ));
+        }
+        if !(1..=100_000).contains(&self.holdout_frames) {
+            return Err(invalid(
+                "map.cnn.holdout_frames",
+                self.holdout_frames,
+                "an integer in 1..=100000",
+            ));
+        }
+        self.map_settings(0).validate()?;
+        let (w, h, p) = (
+            self.camera.width as usize,
+            self.camera.height as usize,
+            self.features.patch,
+        );
+        if p > w.min(h) {
+            return Err(invalid(
+                "map.cnn.features.patch",
+                p,
+                format!("at most the working image's side min({w}, {h})"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The feature and readout settings with the seed `base + features.seed`.
+    pub fn map_settings(&self, base_seed: u64) -> ConvMapSettings {
+        let mut features = self.features.clone();
+        features.seed = base_seed.wrapping_add(self.features.seed);
+        ConvMapSettings {
+            features,
+            readout: self.readout.clone(),
+        }
     }
 }
 
@@ -227,21 +337,39 @@ impl PosedFrames {
     }
 }
 
+/// The phase `phi` of a position (state units) on the loop `centre + R (sin phi, -cos phi)`:
+/// the loop's tangent heading there (counter-clockwise).
+pub fn loop_phase(p: Position, centre: [f64; 2]) -> f64 {
+    (p[0] - centre[0]).atan2(centre[1] - p[1])
+}
+
+/// The state at position `p` moving along the loop's tangent at `speed` (the heading a vehicle
+/// following the loop has there).
+pub fn tangent_state(p: Position, centre: [f64; 2], speed: f64) -> State {
+    let (s, c) = loop_phase(p, centre).sin_cos();
+    [p[0], speed * c, p[1], speed * s]
+}
+
 /// The state and label of a pose (metres, radians) for a plant scale.
-pub fn state_of_pose(pose: &Pose, plant: &PlantToPose, speed: f64) -> ([f64; 4], [f64; 4]) {
+pub fn state_of_pose(pose: &Pose, plant: &PlantToPose, speed: f64) -> (State, [f64; 4]) {
     let p = plant.state_position(pose);
     let (s, c) = pose.yaw.sin_cos();
     ([p[0], speed * c, p[1], speed * s], [p[0], p[1], c, s])
 }
 
-/// The dense training poses (module docs).
-pub fn dense_poses(scene: &Scene, plant: &PlantToPose, settings: &DenseDataSettings) -> Vec<Pose> {
+/// `frames` dense poses (module docs) drawn from `seed`.
+pub fn dense_poses(
+    scene: &Scene,
+    plant: &PlantToPose,
+    settings: &DenseDataSettings,
+    frames: usize,
+    seed: u64,
+) -> Vec<Pose> {
     let lp = scene.reference_loop();
-    let n = settings.frames;
     let spread = settings.heading_spread_degrees.to_radians();
-    (0..n)
+    (0..frames)
         .map(|i| {
-            let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
             rng.set_stream(i as u64);
             let u: f64 = rng.random_range(0.0..1.0);
             let d: f64 = if settings.band > 0.0 {
@@ -254,7 +382,7 @@ pub fn dense_poses(scene: &Scene, plant: &PlantToPose, settings: &DenseDataSetti
             } else {
                 0.0
             };
-            let phi = std::f64::consts::TAU * (i as f64 + u) / n as f64;
+            let phi = std::f64::consts::TAU * (i as f64 + u) / frames as f64;
             let on = lp.pose_at_phase(phi);
             let (s, c) = phi.sin_cos();
             let off = d * plant.metres_per_unit;
@@ -264,7 +392,8 @@ pub fn dense_poses(scene: &Scene, plant: &PlantToPose, settings: &DenseDataSetti
 }
 
 /// Renders greyscale frames of `poses` with `camera` (parallel over frames; each frame is
-/// byte-identical for any thread count, as the renderer's are).
+/// byte-identical for any thread count, as the renderer's are); `progress` is called once per
+/// frame.
 pub fn render_frames(
     scene: &Scene,
     camera: &CameraSpec,
@@ -282,7 +411,7 @@ pub fn render_frames(
         .map_init(
             || (Frame::new(camera), Vec::with_capacity(len)),
             |(frame, grey), (out, pose)| {
-                render_into(scene, camera, pose, frame).map_err(scene_err)?;
+                render_into(scene, camera, pose, frame)?;
                 frame.grey_into(grey);
                 out.copy_from_slice(grey);
                 progress();
@@ -309,6 +438,7 @@ pub fn render_frames(
 
 /// Area-filter resize of a greyscale image (`sh x sw`, row-major) to `dh x dw`: each output pixel
 /// is the mean of the input over its footprint, partial pixels weighted by the covered fraction.
+/// (A few lines for the test of the supersampled renderer; no image crate is needed elsewhere.)
 pub fn area_resize(src: &[u8], sh: usize, sw: usize, dh: usize, dw: usize) -> Vec<f32> {
     fn weights(s: usize, d: usize) -> Vec<Vec<(usize, f64)>> {
         let scale = s as f64 / d as f64;
@@ -345,37 +475,164 @@ pub fn area_resize(src: &[u8], sh: usize, sw: usize, dh: usize, dw: usize) -> Ve
     out
 }
 
-/// Settings of the CNN map experiment's data and map.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct CnnMapSettings {
-    /// The map's camera.
-    pub camera: WorkingCamera,
-    /// The scene.
-    pub scene: SceneSettings,
-    /// Plant to pose.
-    pub plant: PlantToPose,
-    /// Dense training data.
-    pub data: DenseDataSettings,
-    /// Validation frames (drawn like the training frames, another seed) \[3000\].
-    #[serde(default = "default_validation")]
-    pub validation_frames: usize,
-    /// Features and readout.
-    pub map: ConvMapSettings,
+/// Seeds of a CNN fit, derived from one base seed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CnnSeeds {
+    /// Training poses.
+    pub training: u64,
+    /// Validation poses.
+    pub validation: u64,
+    /// Hold-out positions.
+    pub holdout: u64,
+    /// Patch sample and initial atoms (before `features.seed` is added).
+    pub features: u64,
 }
 
-fn default_validation() -> usize {
-    3000
+impl CnnSeeds {
+    /// The seeds derived from `base` (tags 1-4).
+    pub fn derive(base: u64) -> Self {
+        Self {
+            training: derived_seed(base, 1),
+            validation: derived_seed(base, 2),
+            holdout: derived_seed(base, 3),
+            features: derived_seed(base, 4),
+        }
+    }
+}
+
+/// Rendered training and validation frames.
+#[derive(Debug, Clone)]
+pub struct DenseData {
+    /// Training frames.
+    pub train: PosedFrames,
+    /// Validation frames.
+    pub validation: PosedFrames,
+    /// Wall time of the rendering (seconds).
+    pub render_seconds: f64,
+}
+
+/// Renders the dense training and validation frames of `settings` (`progress` once per frame).
+pub fn dense_data(
+    scene: &Scene,
+    plant: &PlantToPose,
+    settings: &CnnSettings,
+    seeds: &CnnSeeds,
+    speed: f64,
+    progress: &(dyn Fn() + Sync),
+) -> Result<DenseData, SimError> {
+    settings.validate()?;
+    let t = Instant::now();
+    let camera = settings.camera.spec();
+    let tp = dense_poses(
+        scene,
+        plant,
+        &settings.data,
+        settings.data.frames,
+        seeds.training,
+    );
+    let vp = dense_poses(
+        scene,
+        plant,
+        &settings.data,
+        settings.validation_frames,
+        seeds.validation,
+    );
+    let train = render_frames(scene, &camera, plant, &tp, speed, progress)?;
+    let validation = render_frames(scene, &camera, plant, &vp, speed, progress)?;
+    Ok(DenseData {
+        train,
+        validation,
+        render_seconds: t.elapsed().as_secs_f64(),
+    })
+}
+
+/// Fits the map on `data` (dictionary, whitening, features, ridge with `lambda` chosen on the
+/// validation frames).
+pub fn fit_cnn(
+    data: &DenseData,
+    settings: &CnnSettings,
+    seeds: &CnnSeeds,
+) -> Result<ConvMapFit, SimError> {
+    Ok(sightline_convfeat::fit_conv_map(
+        &data.train.stack()?,
+        &data.train.labels,
+        &data.validation.stack()?,
+        &data.validation.labels,
+        LABELS.iter().map(|s| s.to_string()).collect(),
+        &settings.map_settings(seeds.features),
+    )?)
+}
+
+/// Accuracy of a fitted map on posed frames (labels `p1, p2, cos, sin`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FrameAccuracy {
+    /// Frames.
+    pub frames: usize,
+    /// RMS of the position error per axis, averaged over both axes, state units.
+    pub position_rms: f64,
+    /// Median of `||p_hat - p||_inf`, state units.
+    pub position_inf_median: f64,
+    /// 90 % quantile of `||p_hat - p||_inf`, state units.
+    pub position_inf_q90: f64,
+    /// Largest `||p_hat - p||_inf`, state units.
+    pub position_inf_max: f64,
+    /// RMS heading error of `atan2(sin_hat, cos_hat)`, degrees.
+    pub heading_rms_degrees: f64,
+    /// The mean predictor's RMS position error (each axis predicted by its mean over these
+    /// frames), state units: what "learning nothing" scores.
+    pub mean_predictor_position_rms: f64,
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Evaluates `map` on `frames`.
+pub fn accuracy(map: &ConvMap, frames: &PosedFrames) -> Result<FrameAccuracy, SimError> {
+    let y = map.predict_batch(&frames.images)?;
+    let n = frames.len();
+    let (mut se, mut he) = (0.0, 0.0);
+    let mut inf = Vec::with_capacity(n);
+    let mut mean = [0.0; 2];
+    for l in frames.labels.chunks(4) {
+        mean[0] += l[0] / n as f64;
+        mean[1] += l[1] / n as f64;
+    }
+    let mut se_mean = 0.0;
+    for (p, l) in y.chunks(4).zip(frames.labels.chunks(4)) {
+        let e = [p[0] - l[0], p[1] - l[1]];
+        se += e[0] * e[0] + e[1] * e[1];
+        se_mean += (l[0] - mean[0]).powi(2) + (l[1] - mean[1]).powi(2);
+        inf.push(e[0].abs().max(e[1].abs()));
+        let dh = (p[3].atan2(p[2]) - l[3].atan2(l[2]) + std::f64::consts::PI)
+            .rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        he += dh * dh;
+    }
+    inf.sort_by(f64::total_cmp);
+    Ok(FrameAccuracy {
+        frames: n,
+        position_rms: (se / (2 * n) as f64).sqrt(),
+        position_inf_median: quantile(&inf, 0.5),
+        position_inf_q90: quantile(&inf, 0.9),
+        position_inf_max: inf.last().copied().unwrap_or(f64::NAN),
+        heading_rms_degrees: (he / n as f64).sqrt().to_degrees(),
+        mean_predictor_position_rms: (se_mean / (2 * n) as f64).sqrt(),
+    })
 }
 
 /// What `sightline bench --cnn` measures.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CnnBench {
     /// Features of one image at the working resolution, images per second on all cores (median
-    /// of repeated passes over the frames).
+    /// of repeated passes over the training frames, one image per rayon task).
     pub features_images_per_second: f64,
-    /// Dictionary + whitening + features + ridge (with its `lambda` search) on the training
-    /// frames, seconds (rendering not included).
+    /// Dictionary (patch sample + whitening + spherical k-means) + the features of the training
+    /// and validation frames + ridge (with its `lambda` search) on the training frames, seconds
+    /// (rendering not included).
     pub fit_seconds: f64,
     /// The fit's stages.
     pub fit_times: sightline_convfeat::FitTimes,
@@ -397,107 +654,169 @@ pub struct CnnBench {
     pub feature_len: usize,
     /// Threads.
     pub threads: usize,
-    /// Held-out (validation) RMS position error of the fitted map, state units.
-    pub validation_position_rms: f64,
+    /// The fitted map on the validation frames.
+    pub validation: FrameAccuracy,
     /// The machine's load average when the bench ended (`/proc/loadavg`), if readable.
     pub load_average: Option<String>,
 }
 
-/// Renders the dense training and validation frames of `settings`.
-pub fn dense_data(
-    settings: &CnnMapSettings,
-    progress: &(dyn Fn() + Sync),
-) -> Result<(PosedFrames, PosedFrames), SimError> {
-    settings.data.validate()?;
-    if settings.validation_frames < 2 {
-        return Err(invalid(
-            "cnn.validation_frames",
-            settings.validation_frames,
-            "an integer >= 2",
-        ));
-    }
-    let scene = Scene::generate(settings.camera.scene_seed, &settings.scene).map_err(scene_err)?;
-    let camera = settings.camera.spec()?;
-    settings.plant.validate().map_err(scene_err)?;
-    let train_poses = dense_poses(&scene, &settings.plant, &settings.data);
-    let val_settings = DenseDataSettings {
-        frames: settings.validation_frames,
-        seed: settings.data.seed ^ 0x7661_6C69_6461_7465,
-        ..settings.data.clone()
-    };
-    let val_poses = dense_poses(&scene, &settings.plant, &val_settings);
-    let train = render_frames(
-        &scene,
-        &camera,
-        &settings.plant,
-        &train_poses,
-        settings.data.speed,
-        progress,
-    )?;
-    let val = render_frames(
-        &scene,
-        &camera,
-        &settings.plant,
-        &val_poses,
-        settings.data.speed,
-        progress,
-    )?;
-    Ok((train, val))
+/// The machine's load average (`/proc/loadavg`), if readable.
+pub fn load_average() -> Option<String> {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .map(|s| s.trim().to_string())
 }
 
-/// `sightline bench --cnn`: renders the dense frames of `settings` (timed separately), times the
-/// features over them (`repeats` passes) and one whole fit.
-pub fn bench_cnn(settings: &CnnMapSettings, repeats: usize) -> Result<CnnBench, SimError> {
-    let t = std::time::Instant::now();
-    let (train, val) = dense_data(settings, &|| {})?;
-    let render_fps = (train.len() + val.len()) as f64 / t.elapsed().as_secs_f64();
-    let stack = train.stack()?;
-    let rate = sightline_convfeat::bench::bench_features(&stack, &settings.map, repeats)?;
-    let fit = sightline_convfeat::fit_conv_map(
+/// `sightline bench --cnn`: renders the dense frames of `settings` on the default scene (timed
+/// separately), times the features over the training frames (`repeats` passes) and one whole
+/// fit.
+pub fn bench_cnn(settings: &CnnSettings, repeats: usize) -> Result<CnnBench, SimError> {
+    let scene = Scene::generate(0, &SceneSettings::default())?;
+    let plant = PlantToPose::default();
+    let seeds = CnnSeeds::derive(0);
+    let data = dense_data(&scene, &plant, settings, &seeds, 1.0, &|| {})?;
+    let render_fps =
+        (data.train.len() + data.validation.len()) as f64 / data.render_seconds.max(1e-9);
+    let stack = data.train.stack()?;
+    let rate = sightline_convfeat::bench::bench_features(
         &stack,
-        &train.labels,
-        &val.stack()?,
-        &val.labels,
-        LABELS.iter().map(|s| s.to_string()).collect(),
-        &settings.map,
+        &settings.map_settings(seeds.features),
+        repeats,
     )?;
-    let mse = &fit.readout.validation_mse;
+    let fit = fit_cnn(&data, settings, &seeds)?;
+    let validation = accuracy(&fit.map, &data.validation)?;
     Ok(CnnBench {
         features_images_per_second: rate.images_per_second,
         fit_seconds: fit.times.total,
         fit_times: fit.times,
-        training_frames: train.len(),
-        validation_frames: val.len(),
+        training_frames: data.train.len(),
+        validation_frames: data.validation.len(),
         render_frames_per_second: render_fps,
         image: (settings.camera.width, settings.camera.height),
         supersample: settings.camera.supersample,
         filters: fit.map.extractor().filters(),
-        pooling: settings.map.features.pooling,
+        pooling: settings.features.pooling,
         feature_len: fit.map.extractor().feature_len(),
         threads: rayon::current_num_threads(),
-        validation_position_rms: ((mse[0] + mse[1]) / 2.0).sqrt(),
-        load_average: std::fs::read_to_string("/proc/loadavg")
-            .ok()
-            .map(|s| s.trim().to_string()),
+        validation,
+        load_average: load_average(),
     })
+}
+
+/// One row of the filter-count table: the error profile of a map with `K` filters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FilterRow {
+    /// `K`.
+    pub filters: usize,
+    /// Feature length `K R C`.
+    pub feature_len: usize,
+    /// Validation frames (headings spread as in training).
+    pub validation: FrameAccuracy,
+    /// Per distance bin: `(bin upper edge, test frames, median, max)` of `||p_hat - p||_inf`,
+    /// state units; distance = inf-norm distance to the nearest training position.
+    pub profile: Vec<(f64, usize, f64, f64)>,
+    /// Fit time (seconds).
+    pub fit_seconds: f64,
+}
+
+/// The error profile against the distance to the training data for each `K` of `filters`: one
+/// set of dense frames, `test_frames` test positions uniform in `[-view_band, view_band]` around
+/// the loop (rendered at the tangent heading), binned by distance to the nearest training
+/// position with bins of width `bin` (state units).
+pub fn filter_table(
+    settings: &CnnSettings,
+    filters: &[usize],
+    test_frames: usize,
+    view_band: f64,
+    bin: f64,
+) -> Result<Vec<FilterRow>, SimError> {
+    let scene = Scene::generate(0, &SceneSettings::default())?;
+    let plant = PlantToPose::default();
+    let seeds = CnnSeeds::derive(0);
+    let data = dense_data(&scene, &plant, settings, &seeds, 1.0, &|| {})?;
+    let (centre, radius) = scene.reference_loop().in_state_units(plant.metres_per_unit);
+    let mut rng = ChaCha8Rng::seed_from_u64(derived_seed(0, 5));
+    let poses: Vec<Pose> = (0..test_frames)
+        .map(|_| {
+            let phi: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            let rho = radius + rng.random_range(-view_band..=view_band);
+            let p = [centre[0] + rho * phi.sin(), centre[1] - rho * phi.cos()];
+            Pose::new(
+                p[0] * plant.metres_per_unit,
+                p[1] * plant.metres_per_unit,
+                phi,
+            )
+        })
+        .collect();
+    let test = render_frames(&scene, &settings.camera.spec(), &plant, &poses, 1.0, &|| {})?;
+    let pts: Vec<Vec<f64>> = data.train.states.iter().map(|x| vec![x[0], x[2]]).collect();
+    let zeros = vec![vec![0.0; 2]; pts.len()];
+    let index = sightline_robust::ErrorDataset::new(&pts, &zeros, sightline_robust::Norm::Inf)?;
+    let dist: Vec<f64> = test
+        .states
+        .iter()
+        .map(|x| index.nearest(&[x[0], x[2]]).map(|n| n.distance))
+        .collect::<Result<_, _>>()?;
+    let nbins = (dist.iter().fold(0.0f64, |m, d| m.max(*d)) / bin).floor() as usize + 1;
+    let mut rows = Vec::new();
+    for &k in filters {
+        let mut s = settings.clone();
+        s.features.filters = k;
+        let fit = fit_cnn(&data, &s, &seeds)?;
+        let y = fit.map.predict_batch(&test.images)?;
+        let mut bins: Vec<Vec<f64>> = vec![Vec::new(); nbins];
+        for ((p, l), d) in y.chunks(4).zip(test.labels.chunks(4)).zip(&dist) {
+            let e = (p[0] - l[0]).abs().max((p[1] - l[1]).abs());
+            bins[((d / bin).floor() as usize).min(nbins - 1)].push(e);
+        }
+        let profile = bins
+            .iter_mut()
+            .enumerate()
+            .map(|(i, v)| {
+                v.sort_by(f64::total_cmp);
+                (
+                    (i + 1) as f64 * bin,
+                    v.len(),
+                    quantile(v, 0.5),
+                    v.last().copied().unwrap_or(f64::NAN),
+                )
+            })
+            .collect();
+        rows.push(FilterRow {
+            filters: k,
+            feature_len: fit.map.extractor().feature_len(),
+            validation: accuracy(&fit.map, &data.validation)?,
+            profile,
+            fit_seconds: fit.times.total,
+        });
+    }
+    Ok(rows)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    fn scene() -> Scene {
+        Scene::generate(0, &SceneSettings::default()).unwrap()
+    }
+
     #[test]
     fn supersampled_small_render_agrees_with_resized_full_frame() {
-        let scene = Scene::generate(0, &SceneSettings::default()).unwrap();
+        let scene = scene();
         let plant = PlantToPose::default();
-        let settings = DenseDataSettings {
-            frames: 3,
-            ..DenseDataSettings::default()
-        };
-        let poses = dense_poses(&scene, &plant, &settings);
+        let poses = dense_poses(&scene, &plant, &DenseDataSettings::default(), 3, 11);
         let (w, h) = (64usize, 48usize);
-        let small = CameraSpec::carla_dashboard(w as u32, h as u32).with_supersample(4);
         let full = CameraSpec::carla_dashboard(800, 600);
+        // The same field of view on a 12.5x coarser pixel grid. `carla_dashboard` puts the
+        // principal point at pixel (W/2, H/2) (pixel centres at integers), i.e. half a pixel
+        // right of and below the image's centre at every size; the grid of the resized frame is
+        // aligned with the full frame's edges, so its principal point is at
+        // (800/2 + 0.5) / 12.5 - 0.5 = 31.54 (a 0.46-pixel shift from 32).
+        let mut small = CameraSpec::carla_dashboard(w as u32, h as u32).with_supersample(4);
+        let k = w as f64 / 800.0;
+        small.cx = (full.cx + 0.5) * k - 0.5;
+        small.cy = (full.cy + 0.5) * k - 0.5;
         for pose in &poses {
             let a = sightline_scene::render(&scene, &small, pose)
                 .unwrap()
@@ -533,27 +852,104 @@ mod tests {
 
     #[test]
     fn dense_poses_stay_in_the_band_and_npz_round_trips() {
-        let scene = Scene::generate(0, &SceneSettings::default()).unwrap();
+        let scene = scene();
         let plant = PlantToPose::default();
-        let s = DenseDataSettings {
-            frames: 40,
-            ..DenseDataSettings::default()
-        };
+        let s = DenseDataSettings::default();
         let lp = scene.reference_loop();
-        for p in dense_poses(&scene, &plant, &s) {
+        let poses = dense_poses(&scene, &plant, &s, 40, 5);
+        let spread = s.heading_spread_degrees.to_radians();
+        for p in &poses {
             let r = ((p.x - lp.centre[0]).powi(2) + (p.y - lp.centre[1]).powi(2)).sqrt();
             assert!((r - lp.radius).abs() <= s.band * plant.metres_per_unit + 1e-9);
+            // The heading is within the spread of the tangent at the pose's own phase.
+            let pos = plant.state_position(p);
+            let (c, _) = lp.in_state_units(plant.metres_per_unit);
+            let d = (p.yaw - loop_phase(pos, c) + std::f64::consts::PI)
+                .rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            assert!(d.abs() <= spread + 1e-9, "heading offset {d}");
         }
         let cam = CameraSpec::carla_dashboard(16, 12);
-        let poses = dense_poses(&scene, &plant, &s);
-        let frames = render_frames(&scene, &cam, &plant, &poses[..5], s.speed, &|| {}).unwrap();
+        let frames = render_frames(&scene, &cam, &plant, &poses[..5], 0.3, &|| {}).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("d.npz");
         frames.save_npz(&path).unwrap();
         assert_eq!(PosedFrames::load_npz(&path).unwrap(), frames);
-        // Label: heading of the state equals the label's heading.
+        // The state's heading equals the label's heading.
         for (x, l) in frames.states.iter().zip(frames.labels.chunks(4)) {
             assert!((x[3].atan2(x[1]) - l[3].atan2(l[2])).abs() < 1e-12);
         }
+        // A file with the wrong shapes is refused, naming what is expected.
+        std::fs::write(&path, b"not a zip").unwrap();
+        let e = PosedFrames::load_npz(&path).unwrap_err().to_string();
+        assert!(e.contains("images (N,H,W) uint8"), "{e}");
+    }
+
+    #[test]
+    fn tangent_state_heads_along_the_loop() {
+        // Independent: on the circle through the origin centred at (0, 1), the tangent at the
+        // origin is +x, at (1, 1) it is +y, at (0, 2) it is -x.
+        let c = [0.0, 1.0];
+        for (p, h) in [
+            ([0.0, 0.0], 0.0f64),
+            ([1.0, 1.0], 90.0),
+            ([0.0, 2.0], 180.0),
+        ] {
+            let x = tangent_state(p, c, 2.0);
+            let (s, co) = h.to_radians().sin_cos();
+            assert!((x[1] - 2.0 * co).abs() < 1e-12 && (x[3] - 2.0 * s).abs() < 1e-12);
+            assert_eq!([x[0], x[2]], p);
+        }
+    }
+
+    /// A small dataset (32 x 24, 1,200 frames, K = 16): the fitted map beats the mean predictor
+    /// by a wide margin on fresh frames, and the features (hence the predictions) are identical
+    /// for 1 and 2 threads.
+    #[test]
+    fn small_fit_beats_the_mean_predictor_and_is_thread_count_independent() {
+        let scene = scene();
+        let plant = PlantToPose::default();
+        let mut s = CnnSettings::default();
+        s.camera = WorkingCamera {
+            width: 32,
+            height: 24,
+            supersample: 1,
+        };
+        s.data.frames = 1200;
+        s.validation_frames = 300;
+        s.features.filters = 16;
+        s.features.dictionary_patches = 20_000;
+        let seeds = CnnSeeds::derive(3);
+        let data = dense_data(&scene, &plant, &s, &seeds, 1.0, &|| {}).unwrap();
+        let fit = fit_cnn(&data, &s, &seeds).unwrap();
+        let test_poses = dense_poses(&scene, &plant, &s.data, 300, seeds.holdout);
+        let test =
+            render_frames(&scene, &s.camera.spec(), &plant, &test_poses, 1.0, &|| {}).unwrap();
+        let acc = accuracy(&fit.map, &test).unwrap();
+        // Printed for the record (`--nocapture`); the margin below is the claim.
+        println!("{acc:?}");
+        assert!(
+            acc.position_rms < 0.25 * acc.mean_predictor_position_rms,
+            "{acc:?}"
+        );
+        assert!(acc.mean_predictor_position_rms > 0.5, "{acc:?}");
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| {
+                    let f = fit.map.extractor().extract_batch(&test.images).unwrap();
+                    let y = fit.map.predict_batch(&test.images).unwrap();
+                    (
+                        f.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                        y.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    )
+                })
+        };
+        let (a, b) = (run(1), run(2));
+        assert_eq!(a, b);
+        // The features are not trivially constant.
+        assert!(a.0.iter().any(|&v| v != a.0[0]));
     }
 }

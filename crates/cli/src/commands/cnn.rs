@@ -1,17 +1,41 @@
-//! `sightline bench --cnn`: the convolutional perception map's feature rate and fit time.
+//! `sightline bench --cnn`: the convolutional perception map's feature rate and fit time, and
+//! (`--cnn-filters K1,K2,..`) its error profile for several filter counts.
 
-use sightline_sim::cnn::{bench_cnn, CnnMapSettings};
+use sightline_sim::cnn::{bench_cnn, filter_table, CnnSettings};
 
 use crate::error::CliError;
 use crate::exit;
 
-/// Runs the bench (module docs); `quick` uses 3,000 training frames instead of 30,000.
-pub fn bench(runs: usize, quick: bool, json: bool) -> Result<i32, CliError> {
-    let mut settings = CnnMapSettings::default();
+fn settings(quick: bool, file: Option<&std::path::Path>) -> Result<CnnSettings, CliError> {
+    let mut s = match file {
+        None => CnnSettings::default(),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|source| CliError::Read {
+                path: p.display().to_string(),
+                source,
+            })?;
+            toml::from_str::<CnnSettings>(&text).map_err(|e| CliError::Parse {
+                path: p.display().to_string(),
+                message: e.to_string(),
+            })?
+        }
+    };
     if quick {
-        settings.data.frames = 3_000;
-        settings.validation_frames = 500;
+        s.data.frames = 3_000;
+        s.validation_frames = 500;
     }
+    Ok(s)
+}
+
+/// Runs the bench (module docs); `quick` uses 3,000 training frames instead of 30,000.
+/// `file`: a `[map.cnn]` table as its own TOML document (the defaults when omitted).
+pub fn bench(
+    runs: usize,
+    quick: bool,
+    file: Option<&std::path::Path>,
+    json: bool,
+) -> Result<i32, CliError> {
+    let settings = settings(quick, file)?;
     eprintln!(
         "bench --cnn: rendering {} + {} dense frames at {}x{} (supersample {}), then timing",
         settings.data.frames,
@@ -36,19 +60,93 @@ pub fn bench(runs: usize, quick: bool, json: bool) -> Result<i32, CliError> {
             b.threads
         );
         println!(
-            "fit on {} frames: {:.2} s (dictionary {:.2} s, features {:.2} s, ridge {:.2} s); validation position RMS {:.4}",
+            "fit on {} frames: {:.2} s (dictionary {:.2} s, features {:.2} s, ridge {:.2} s); \
+             validation position RMS {:.4} state units ({:.2} m), heading RMS {:.2} deg",
             b.training_frames,
             b.fit_seconds,
             b.fit_times.dictionary,
             b.fit_times.features,
             b.fit_times.readout,
-            b.validation_position_rms
+            b.validation.position_rms,
+            b.validation.position_rms * 40.0,
+            b.validation.heading_rms_degrees
         );
         println!(
             "render: {:.0} frames/s; load average {}",
             b.render_frames_per_second,
             b.load_average.as_deref().unwrap_or("unknown")
         );
+    }
+    Ok(exit::OK)
+}
+
+/// Parses `8,16,32` (each 1..=512).
+pub fn parse_filters(list: &str) -> Result<Vec<usize>, CliError> {
+    let ks: Vec<usize> = list
+        .split(',')
+        .map(|t| t.trim().parse::<usize>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| {
+            CliError::Usage(format!(
+                "--cnn-filters {list:?}: {e}; give a comma-separated list such as 8,16,32,64"
+            ))
+        })?;
+    if ks.is_empty() || ks.iter().any(|&k| !(1..=512).contains(&k)) {
+        return Err(CliError::Usage(format!(
+            "--cnn-filters {list:?}: every filter count must be in 1..=512"
+        )));
+    }
+    Ok(ks)
+}
+
+/// `bench --cnn --cnn-filters K1,..`: the error profile against the distance to the training
+/// data for each `K` (one set of dense frames; 2,000 test frames uniform within 6 m of the loop).
+pub fn filters(
+    list: &str,
+    quick: bool,
+    file: Option<&std::path::Path>,
+    json: bool,
+) -> Result<i32, CliError> {
+    let ks = parse_filters(list)?;
+    let settings = settings(quick, file)?;
+    let band = 6.0 / 40.0;
+    let bin = 0.02;
+    let rows = filter_table(&settings, &ks, 2000, band, bin)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&rows).expect("json"));
+        return Ok(exit::OK);
+    }
+    println!(
+        "{} training frames, {}x{}; test error ||p_hat - p||_inf in metres (median / max) by \
+         distance to the nearest training position",
+        settings.data.frames, settings.camera.width, settings.camera.height
+    );
+    let mut head = "| K | features | validation RMS m | heading RMS deg | fit s |".to_string();
+    let mut rule = "|---|---|---|---|---|".to_string();
+    if let Some(r) = rows.first() {
+        for (edge, n, _, _) in &r.profile {
+            head.push_str(&format!(" d <= {:.1} m ({n}) |", edge * 40.0));
+            rule.push_str("---|");
+        }
+    }
+    println!("{head}\n{rule}");
+    for r in &rows {
+        let mut line = format!(
+            "| {} | {} | {:.3} | {:.2} | {:.1} |",
+            r.filters,
+            r.feature_len,
+            r.validation.position_rms * 40.0,
+            r.validation.heading_rms_degrees,
+            r.fit_seconds
+        );
+        for (_, n, med, max) in &r.profile {
+            if *n == 0 {
+                line.push_str(" - |");
+            } else {
+                line.push_str(&format!(" {:.2} / {:.2} |", med * 40.0, max * 40.0));
+            }
+        }
+        println!("{line}");
     }
     Ok(exit::OK)
 }

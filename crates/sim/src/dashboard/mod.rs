@@ -27,6 +27,7 @@
 //!   the loop (default 6 m: the road and sidewalks; beyond, the camera is in or behind the
 //!   buildings and the frames mean nothing).
 
+pub mod cnn;
 pub mod oracle;
 
 use std::path::PathBuf;
@@ -50,6 +51,7 @@ use crate::pipeline::{
 use crate::progress::Progress;
 use crate::{finish_run, run_stages, write_report, ExperimentSummary, RunOptions};
 
+pub use cnn::{CnnMap, CnnSummary};
 pub use oracle::{OracleMap, OracleSettings};
 
 /// Which perception map reads the frames.
@@ -60,16 +62,20 @@ pub enum MapKind {
     /// The true position plus a seeded slope-bounded error ([`oracle`]).
     #[default]
     Oracle,
+    /// Coates and Ng convolutional features and a ridge readout, fitted on dense frames
+    /// ([`cnn`], Figure 3(c)).
+    Cnn,
 }
 
 impl MapKind {
     /// Every kind, for messages.
-    pub const ALL: &'static [MapKind] = &[MapKind::Oracle];
+    pub const ALL: &'static [MapKind] = &[MapKind::Oracle, MapKind::Cnn];
 
     /// The name used in configs and on the command line.
     pub fn name(self) -> &'static str {
         match self {
             MapKind::Oracle => "oracle",
+            MapKind::Cnn => "cnn",
         }
     }
 }
@@ -96,6 +102,8 @@ pub struct MapSettings {
     pub kind: MapKind,
     /// The oracle map's settings.
     pub oracle: OracleSettings,
+    /// The convolutional map's settings (its data, working camera, features, readout).
+    pub cnn: crate::cnn::CnnSettings,
 }
 
 /// The dashboard camera (`sightline_scene::CameraSpec::carla_dashboard` at this size: 90
@@ -372,6 +380,7 @@ impl DashboardConfig {
         }
         match self.map.kind {
             MapKind::Oracle => self.map.oracle.validate()?,
+            MapKind::Cnn => self.map.cnn.validate()?,
         }
         // The shared stages' settings, validated by the synthetic experiment's rules.
         let mut shared = crate::SyntheticConfig::default();
@@ -550,6 +559,23 @@ pub trait DashboardMap: PerceptionMap<Frame> + Sized + Send + Sync + Clone {
 
     /// Builds (fits) the map.
     fn build(ctx: &DashboardContext<'_>) -> Result<MapBuild<Self>, SimError>;
+
+    /// The camera of the loop (training frames of the context, slope samples, rollouts)
+    /// \[default: `[camera]`\]; a map that reads frames of its own working resolution returns
+    /// that camera, so the loop renders exactly what the map was trained on.
+    fn loop_camera(config: &DashboardConfig) -> CameraSpec {
+        config.camera.spec()
+    }
+
+    /// Writes the map's own files into the result directory (for example the fitted map and
+    /// its training data) and records them in `details` \[default: none\].
+    fn write_outputs(
+        details: &mut Self::Summary,
+        dir: &OutputDir,
+    ) -> Result<Vec<PathBuf>, SimError> {
+        let _ = (details, dir);
+        Ok(Vec::new())
+    }
 
     /// Stage 1: the map, the training states and errors, the hold-out states and errors.
     fn train(
@@ -736,7 +762,7 @@ impl<'a, M: DashboardMap> DashboardScenario<'a, M> {
         let reference = LoopReference::of(&scene, &cfg.plant, cfg.reference.period);
         let camera = SceneCamera {
             scene,
-            spec: cfg.camera.spec(),
+            spec: M::loop_camera(cfg),
             plant: cfg.plant,
             reference,
             band: cfg.camera.view_band / cfg.plant.metres_per_unit,
@@ -859,6 +885,7 @@ pub fn reproduce_dashboard(
 ) -> Result<DashboardSummary, SimError> {
     match cfg.map.kind {
         MapKind::Oracle => reproduce_with::<OracleMap>(cfg, out, opts),
+        MapKind::Cnn => reproduce_with::<CnnMap>(cfg, out, opts),
     }
 }
 
@@ -879,9 +906,10 @@ pub fn reproduce_with<M: DashboardMap>(
     let t0 = Instant::now();
     let dir = OutputDir::create(out, opts.force)?;
     let scenario = DashboardScenario::<M>::new(cfg)?;
-    let st = run_stages(&scenario, opts.progress)?;
+    let mut st = run_stages(&scenario, opts.progress)?;
     let t_report = Instant::now();
     let mut files = write_report(&dir, cfg.training.dt, &st)?;
+    files.extend(M::write_outputs(&mut st.trained.details, &dir)?);
     if cfg.output.contact_sheet_frames > 0 {
         files.push(write_contact_sheet(&dir, scenario.context(), &cfg.output)?);
     }
