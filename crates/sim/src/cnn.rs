@@ -909,11 +909,13 @@ mod tests {
     fn small_fit_beats_the_mean_predictor_and_is_thread_count_independent() {
         let scene = scene();
         let plant = PlantToPose::default();
-        let mut s = CnnSettings::default();
-        s.camera = WorkingCamera {
-            width: 32,
-            height: 24,
-            supersample: 1,
+        let mut s = CnnSettings {
+            camera: WorkingCamera {
+                width: 32,
+                height: 24,
+                supersample: 1,
+            },
+            ..CnnSettings::default()
         };
         s.data.frames = 1200;
         s.validation_frames = 300;

@@ -299,11 +299,13 @@ mod tests {
     fn perceive_matches_the_batch_prediction() {
         let scene = sightline_scene::Scene::generate(0, &Default::default()).unwrap();
         let plant = sightline_scene::PlantToPose::default();
-        let mut s = CnnSettings::default();
-        s.camera = WorkingCamera {
-            width: 24,
-            height: 18,
-            supersample: 1,
+        let mut s = CnnSettings {
+            camera: WorkingCamera {
+                width: 24,
+                height: 18,
+                supersample: 1,
+            },
+            ..CnnSettings::default()
         };
         s.data.frames = 200;
         s.validation_frames = 50;
