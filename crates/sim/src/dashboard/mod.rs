@@ -27,6 +27,7 @@
 //!   the loop (default 6 m: the road and sidewalks; beyond, the camera is in or behind the
 //!   buildings and the frames mean nothing).
 
+pub mod cnn;
 pub mod oracle;
 pub mod vo;
 
@@ -51,6 +52,7 @@ use crate::pipeline::{
 use crate::progress::Progress;
 use crate::{finish_run, run_stages, write_report, ExperimentSummary, RunOptions};
 
+pub use cnn::{CnnMap, CnnSummary};
 pub use oracle::{OracleMap, OracleSettings};
 pub use vo::{VoMap, VoMapSettings, VoSummary};
 
@@ -64,17 +66,21 @@ pub enum MapKind {
     Oracle,
     /// Visual odometry against a database of posed frames along the loop ([`vo`]).
     Vo,
+    /// Coates and Ng convolutional features and a ridge readout, fitted on dense frames
+    /// ([`cnn`], Figure 3(c)).
+    Cnn,
 }
 
 impl MapKind {
     /// Every kind, for messages.
-    pub const ALL: &'static [MapKind] = &[MapKind::Oracle, MapKind::Vo];
+    pub const ALL: &'static [MapKind] = &[MapKind::Oracle, MapKind::Vo, MapKind::Cnn];
 
     /// The name used in configs and on the command line.
     pub fn name(self) -> &'static str {
         match self {
             MapKind::Oracle => "oracle",
             MapKind::Vo => "vo",
+            MapKind::Cnn => "cnn",
         }
     }
 }
@@ -103,6 +109,8 @@ pub struct MapSettings {
     pub oracle: OracleSettings,
     /// The visual-odometry map's settings.
     pub vo: VoMapSettings,
+    /// The convolutional map's settings (its data, working camera, features, readout).
+    pub cnn: crate::cnn::CnnSettings,
 }
 
 /// The dashboard camera (`sightline_scene::CameraSpec::carla_dashboard` at this size: 90
@@ -397,6 +405,7 @@ impl DashboardConfig {
                 self.map.vo.validate()?;
                 vo::check_camera(&self.camera)?;
             }
+            MapKind::Cnn => self.map.cnn.validate()?,
         }
         // The shared stages' settings, validated by the synthetic experiment's rules.
         let mut shared = crate::SyntheticConfig::default();
@@ -582,9 +591,20 @@ pub trait DashboardMap: PerceptionMap<Frame> + Sized + Send + Sync + Clone {
     /// localisation) \[false\].
     const MEASURED_SLOPE_SAMPLES: bool = false;
 
-    /// Files of the map's own (beyond the common report), written before the manifest.
-    fn write_files(dir: &OutputDir, summary: &Self::Summary) -> Result<Vec<PathBuf>, SimError> {
-        let _ = (dir, summary);
+    /// The camera of the loop (training frames of the context, slope samples, rollouts)
+    /// \[default: `[camera]`\]; a map that reads frames of its own working resolution returns
+    /// that camera, so the loop renders exactly what the map was trained on.
+    fn loop_camera(config: &DashboardConfig) -> CameraSpec {
+        config.camera.spec()
+    }
+
+    /// Writes the map's own files into the result directory (for example the fitted map and
+    /// its training data) and records them in `details` \[default: none\].
+    fn write_outputs(
+        details: &mut Self::Summary,
+        dir: &OutputDir,
+    ) -> Result<Vec<PathBuf>, SimError> {
+        let _ = (details, dir);
         Ok(Vec::new())
     }
 
@@ -773,7 +793,7 @@ impl<'a, M: DashboardMap> DashboardScenario<'a, M> {
         let reference = LoopReference::of(&scene, &cfg.plant, cfg.reference.period);
         let camera = SceneCamera {
             scene,
-            spec: cfg.camera.spec(),
+            spec: M::loop_camera(cfg),
             plant: cfg.plant,
             reference,
             band: cfg.camera.view_band / cfg.plant.metres_per_unit,
@@ -916,6 +936,7 @@ pub fn reproduce_dashboard(
     match cfg.map.kind {
         MapKind::Oracle => reproduce_with::<OracleMap>(cfg, out, opts),
         MapKind::Vo => reproduce_with::<VoMap>(cfg, out, opts),
+        MapKind::Cnn => reproduce_with::<CnnMap>(cfg, out, opts),
     }
 }
 
@@ -937,14 +958,14 @@ pub fn reproduce_with<M: DashboardMap>(
     // The scenario (town, recording) is checked before anything is written.
     let scenario = DashboardScenario::<M>::new(cfg)?;
     let dir = OutputDir::create(out, opts.force)?;
-    let st = run_stages(&scenario, opts.progress)?;
+    let mut st = run_stages(&scenario, opts.progress)?;
     let t_report = Instant::now();
     let units = format!("state units, 1 = {} m", cfg.plant.metres_per_unit);
     let mut files = write_report(&dir, cfg.training.dt, &st, &units)?;
+    files.extend(M::write_outputs(&mut st.trained.details, &dir)?);
     if cfg.output.contact_sheet_frames > 0 {
         files.push(write_contact_sheet(&dir, scenario.context(), &cfg.output)?);
     }
-    files.extend(M::write_files(&dir, &st.trained.details)?);
     let tr = &st.trained;
     let data = DashboardData {
         map: cfg.map.kind,

@@ -489,8 +489,8 @@ impl DashboardMap for VoMap {
         })
     }
 
-    fn write_files(dir: &OutputDir, summary: &VoSummary) -> Result<Vec<PathBuf>, SimError> {
-        write_profile(dir, summary)
+    fn write_outputs(details: &mut VoSummary, dir: &OutputDir) -> Result<Vec<PathBuf>, SimError> {
+        write_profile(dir, details)
     }
 }
 
