@@ -59,6 +59,13 @@ pub enum CliError {
     /// Command-line usage.
     #[error("{0}")]
     Usage(String),
+    /// No certificate can be given, for the stated reason (exit code 5, as `certify`'s "not
+    /// certified").
+    #[error("not certified: {reason}")]
+    NotCertified {
+        /// Why.
+        reason: String,
+    },
 }
 
 impl CliError {
@@ -68,6 +75,7 @@ impl CliError {
         use sightline_sim::SimError;
         match self {
             CliError::Write { .. } => exit::FAILURE,
+            CliError::NotCertified { .. } => exit::NOT_CERTIFIED,
             // An output that cannot be written (README: exit code 1), not bad input.
             CliError::Sim(SimError::Report(
                 ReportError::Io { .. } | ReportError::NotADirectory { .. },

@@ -1,7 +1,9 @@
 //! `sightline`: perception-based control with guarantees.
 
 use clap::{Parser, Subcommand};
-use sightline::commands::{audit, bench, certify, export, necessity, render, robust, serve, synth};
+use sightline::commands::{
+    audit, bench, certify, export, necessity, reduce, render, robust, serve, synth,
+};
 use sightline::config::Config;
 use sightline::{exit, presets, CliError};
 use std::path::PathBuf;
@@ -228,6 +230,46 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Reduce a controller by balanced truncation, then close the loop, bound its
+    /// infinite-horizon norms and recompute the certificate (writes a state-space controller
+    /// file and the .npz beside it).
+    Reduce {
+        /// A controller file (`synth --save`, or an earlier `reduce`).
+        controller: PathBuf,
+        /// Keep exactly this many states.
+        #[arg(
+            long,
+            conflicts_with = "tolerance",
+            required_unless_present = "tolerance"
+        )]
+        order: Option<usize>,
+        /// Keep the fewest states with 2 sum(tail Hankel singular values) <= TOL (the a-priori
+        /// bound on ||K - K_r||_Hinf).
+        #[arg(long)]
+        tolerance: Option<f64>,
+        /// The reduced controller file (JSON; the .npz goes beside it).
+        #[arg(long)]
+        out: PathBuf,
+        /// Replace existing output files.
+        #[arg(long)]
+        force: bool,
+        /// Also tabulate order against certificate margin and gamma (orders 1..=40, 50..=100
+        /// step 10), and report the smallest certified order.
+        #[arg(long)]
+        table: bool,
+        /// The orders of --table (comma-separated) instead of the default list.
+        #[arg(long, value_delimiter = ',', requires = "table")]
+        table_orders: Option<Vec<usize>>,
+        /// Take the error model from this config's [robust] table (default: the specification
+        /// stored in the controller file by the robust synthesis).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[command(flatten)]
+        model: ModelArgs,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// The Section 4.4 example: the robustness condition is necessary as well as sufficient.
     Necessity {
         /// Sampling time of the double integrator.
@@ -304,6 +346,9 @@ enum Command {
         /// --serve: duration of the concurrent phase in seconds.
         #[arg(long, default_value_t = 60.0, requires = "serve")]
         seconds: f64,
+        /// --serve: do not pin the single client and its server thread to one CPU.
+        #[arg(long, requires = "serve")]
+        no_pin: bool,
     },
     /// Serve a saved controller to another program's loop over line-delimited JSON.
     Serve {
@@ -315,6 +360,10 @@ enum Command {
         /// Serve one session on stdin/stdout instead.
         #[arg(long)]
         stdio: bool,
+        /// Pin every connection's thread to this CPU (Linux): with a lock-step client pinned
+        /// to the same CPU (`taskset -c N`), each round trip avoids two wake-ups of an idle core.
+        #[arg(long, requires = "listen")]
+        cpu: Option<usize>,
     },
     /// Render dashboard camera frames of the built-in street scene (PNG, depth, frame folders).
     Render {
@@ -565,6 +614,57 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             }
             Ok(audit::exit_code(&rep))
         }
+        Command::Reduce {
+            controller,
+            order,
+            tolerance,
+            out,
+            force,
+            table,
+            table_orders,
+            config,
+            model,
+            json,
+        } => {
+            let target = match (order, tolerance) {
+                (Some(k), None) => sightline_deploy::reduce::ReduceTarget::Order(k),
+                (None, Some(t)) => sightline_deploy::reduce::ReduceTarget::Tolerance(t),
+                _ => {
+                    return Err(CliError::Usage(
+                        "give exactly one of --order K and --tolerance TOL".into(),
+                    ))
+                }
+            };
+            let given = model.slope.is_some()
+                || model.r0.is_some()
+                || model.radius.is_some()
+                || model.delta_ref.is_some()
+                || model.tracking_states.is_some();
+            let spec = if config.is_some() || given {
+                Some(certificate_spec(config.as_ref(), &model, None)?)
+            } else {
+                None
+            };
+            let table = if table {
+                table_orders.unwrap_or_else(|| reduce::default_table(usize::MAX))
+            } else {
+                Vec::new()
+            };
+            let (rep, code) = reduce::run(&reduce::ReduceArgs {
+                input: controller.clone(),
+                target,
+                out,
+                force,
+                table,
+                spec,
+            })?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rep).expect("json"));
+            } else {
+                print!("{}", reduce::print_human(&rep, &controller));
+            }
+            Ok(code)
+        }
         Command::Necessity {
             dt,
             horizon,
@@ -701,8 +801,9 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             controller,
             listen,
             stdio,
+            cpu,
         } => {
-            serve::run(&controller, listen.as_deref(), stdio)?;
+            serve::run(&controller, listen.as_deref(), stdio, cpu)?;
             Ok(exit::OK)
         }
         Command::Bench {
@@ -722,6 +823,7 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             steps,
             clients,
             seconds,
+            no_pin,
         } => {
             if runs == 0 {
                 return Err(CliError::Usage("--runs must be at least 1".into()));
@@ -745,6 +847,7 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                     single_steps: steps,
                     clients,
                     seconds,
+                    pin_single: !no_pin,
                     ..Default::default()
                 };
                 let rep = serve::bench(&file, &settings)?;

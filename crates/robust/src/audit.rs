@@ -170,18 +170,31 @@ impl Loop {
         response: &FirResponse,
         spec: &CertificateSpec,
     ) -> Result<Self, RobustError> {
+        Self::from_taps(system, &response.phi_xw, &response.phi_xe, spec)
+    }
+
+    /// From the taps `Phi_xw(t)`, `Phi_xe(t)`, `t = 0..=L` (tap 0 unused: it is zero).
+    fn from_taps(
+        system: &StateSpace,
+        phi_xw: &[sightline_lti::Mat],
+        phi_xe: &[sightline_lti::Mat],
+        spec: &CertificateSpec,
+    ) -> Result<Self, RobustError> {
         let sel = tracking_selection(system.n(), spec.tracking_states.as_deref())?;
-        let (q, nw, p, horizon) = (
-            sel.nrows(),
-            system.h().ncols(),
-            system.p(),
-            response.horizon,
-        );
+        let horizon = phi_xw.len().min(phi_xe.len()).saturating_sub(1);
+        if horizon == 0 {
+            return Err(RobustError::InvalidParameter {
+                name: "response taps",
+                value: 0.0,
+                expected: "at least taps 0 and 1",
+            });
+        }
+        let (q, nw, p) = (sel.nrows(), system.h().ncols(), system.p());
         let mut gw = Vec::with_capacity(horizon * q * nw);
         let mut ge = Vec::with_capacity(horizon * q * p);
         for t in 1..=horizon {
-            let a = &sel * &response.phi_xw[t] * system.h();
-            let b = &sel * &response.phi_xe[t];
+            let a = &sel * &phi_xw[t] * system.h();
+            let b = &sel * &phi_xe[t];
             for i in 0..q {
                 gw.extend((0..nw).map(|j| a[(i, j)]));
                 ge.extend((0..p).map(|j| b[(i, j)]));
@@ -318,6 +331,42 @@ pub fn audit(
     let certificate = certify_response(system, response, spec)?;
     let lp = Loop::new(system, response, spec)?;
     let steps = settings.steps.unwrap_or(2 * response.horizon + 1);
+    audit_loop(&lp, certificate, steps, settings)
+}
+
+/// Audit a controller whose closed loop is not FIR (a state-space controller: reduced, LQG,
+/// imported), given its closed-loop taps and its certificate (computed by the caller from
+/// infinite-horizon norms with a proven tail bound, through [`crate::certify_norms`]).
+///
+/// The simulation starts from rest, so convolving with the taps `t = 1..steps - 1` is exactly
+/// the state-space closed loop over the `steps` simulated steps: `phi_xw` and `phi_xe` must
+/// hold at least `steps` taps (`closed_loop_responses(sys, ctrl, steps - 1)`).
+pub fn audit_taps(
+    system: &StateSpace,
+    phi_xw: &[sightline_lti::Mat],
+    phi_xe: &[sightline_lti::Mat],
+    certificate: Certificate,
+    spec: &CertificateSpec,
+    settings: &AuditSettings,
+) -> Result<AuditReport, RobustError> {
+    let lp = Loop::from_taps(system, phi_xw, phi_xe, spec)?;
+    let steps = settings.steps.unwrap_or(lp.horizon + 1);
+    if steps > lp.horizon + 1 {
+        return Err(RobustError::InvalidParameter {
+            name: "steps",
+            value: steps as f64,
+            expected: "at most the number of closed-loop taps given",
+        });
+    }
+    audit_loop(&lp, certificate, steps, settings)
+}
+
+fn audit_loop(
+    lp: &Loop,
+    certificate: Certificate,
+    steps: usize,
+    settings: &AuditSettings,
+) -> Result<AuditReport, RobustError> {
     if steps < 2 {
         return Err(RobustError::InvalidParameter {
             name: "steps",

@@ -48,7 +48,7 @@ pub mod safe_set;
 pub mod slope;
 pub mod synthesis;
 
-pub use audit::{audit, AuditReport, AuditSettings, MethodResult};
+pub use audit::{audit, audit_taps, AuditReport, AuditSettings, MethodResult};
 pub use certificate::{
     certify, certify_norms, certify_response, tracked_norms, tracking_selection, Certificate,
     CertificateInputs, CertificateSpec, ClosenessSpec, NominalCloseness, RobustNorms, Verdict,

@@ -33,6 +33,10 @@ pub struct ServeBenchSettings {
     pub checkpoint_every: u64,
     /// Base seed of the disturbances (client `i` uses `seed + i`).
     pub seed: u64,
+    /// Run the single-client phase with the client and its server thread pinned to one CPU
+    /// (the one the benchmark starts on; see [`crate::affinity`]). The concurrent phase is
+    /// never pinned.
+    pub pin_single: bool,
 }
 
 impl Default for ServeBenchSettings {
@@ -43,6 +47,7 @@ impl Default for ServeBenchSettings {
             seconds: 60.0,
             checkpoint_every: 10_000,
             seed: 1,
+            pin_single: true,
         }
     }
 }
@@ -58,6 +63,9 @@ pub struct ClientRun {
     pub seconds: f64,
     /// `steps / seconds`.
     pub steps_per_second: f64,
+    /// The CPU the client and its server thread were pinned to (`null`: not pinned).
+    #[serde(default)]
+    pub pinned_cpu: Option<usize>,
 }
 
 /// Result of [`bench_serve`].
@@ -254,6 +262,7 @@ pub fn run_client(
         checkpoints,
         seconds,
         steps_per_second: steps as f64 / seconds,
+        pinned_cpu: None,
     })
 }
 
@@ -274,6 +283,14 @@ pub fn bench_serve(
     }
     let server = Server::bind("127.0.0.1:0", template.clone())?.spawn();
     let addr = server.addr();
+    let saved = crate::affinity::mask();
+    let pinned = match (settings.pin_single, crate::affinity::current_cpu(), &saved) {
+        (true, Some(cpu), Some(_)) if crate::affinity::pin_current_thread(cpu) => {
+            server.pin_connections(Some(cpu));
+            Some(cpu)
+        }
+        _ => None,
+    };
     let single = run_client(
         addr,
         template,
@@ -285,7 +302,15 @@ pub fn bench_serve(
             deadline: None,
             checkpoint_every: settings.checkpoint_every,
         },
-    )?;
+    );
+    if pinned.is_some() {
+        server.pin_connections(None);
+        if let Some(m) = &saved {
+            crate::affinity::restore(m);
+        }
+    }
+    let mut single = single?;
+    single.pinned_cpu = pinned;
     let deadline = Instant::now() + Duration::from_secs_f64(settings.seconds.max(0.0));
     let results: Vec<Result<ClientRun, ServeError>> = std::thread::scope(|s| {
         let handles: Vec<_> = (0..settings.clients)

@@ -3,7 +3,10 @@
 //! `xi_{k+1} = A_K xi_k + B_K y_k`, `u_k = C_K xi_k + D_K y_k`, `xi_0 = 0`. The SLS realisation of
 //! an FIR response (order `(n + p) T`) is mostly shifts, so a step costs about the number of
 //! non-zeros (a few thousand for the paper's controller); a reduced controller is small and
-//! dense, and runs through the same code.
+//! dense, and runs through the same code. Rows that are at least half full (every row of a
+//! reduced controller) are stored densely and multiplied
+//! with four independent accumulators (contiguous loads the compiler vectorises, instead of
+//! one gather per non-zero).
 
 use crate::ServeError;
 use serde::{Deserialize, Serialize};
@@ -19,6 +22,29 @@ struct Csr {
     start: Vec<usize>,
     col: Vec<usize>,
     val: Vec<f64>,
+    /// Rows stored densely (their CSR ranges are empty), in increasing order.
+    dense_rows: Vec<usize>,
+    /// Their values, `dense_rows.len() x cols`, row-major.
+    dense_val: Vec<f64>,
+}
+
+/// `sum_j a_j b_j` with four accumulators (a fixed summation order).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        acc[0] += x[0] * y[0];
+        acc[1] += x[1] * y[1];
+        acc[2] += x[2] * y[2];
+        acc[3] += x[3] * y[3];
+    }
+    let mut rest = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        rest += x * y;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + rest
 }
 
 impl Csr {
@@ -58,9 +84,27 @@ impl Csr {
                 _ => merged.push((i, j, v)),
             }
         }
-        let mut start = vec![0usize; rows + 1];
+        let mut count = vec![0usize; rows];
         for &(i, _, _) in &merged {
-            start[i + 1] += 1;
+            count[i] += 1;
+        }
+        let is_dense: Vec<bool> = count.iter().map(|&c| cols >= 8 && 2 * c >= cols).collect();
+        let dense_rows: Vec<usize> = (0..rows).filter(|&i| is_dense[i]).collect();
+        let mut slot = vec![usize::MAX; rows];
+        for (k, &i) in dense_rows.iter().enumerate() {
+            slot[i] = k;
+        }
+        let mut dense_val = vec![0.0; dense_rows.len() * cols];
+        let mut start = vec![0usize; rows + 1];
+        let (mut col, mut val) = (Vec::new(), Vec::new());
+        for &(i, j, v) in &merged {
+            if is_dense[i] {
+                dense_val[slot[i] * cols + j] = v;
+            } else {
+                start[i + 1] += 1;
+                col.push(j);
+                val.push(v);
+            }
         }
         for i in 0..rows {
             start[i + 1] += start[i];
@@ -69,8 +113,10 @@ impl Csr {
             rows,
             cols,
             start,
-            col: merged.iter().map(|t| t.1).collect(),
-            val: merged.iter().map(|t| t.2).collect(),
+            col,
+            val,
+            dense_rows,
+            dense_val,
         })
     }
 
@@ -95,22 +141,37 @@ impl Csr {
                 out[(i, self.col[k])] = self.val[k];
             }
         }
+        for (k, &i) in self.dense_rows.iter().enumerate() {
+            for j in 0..self.cols {
+                out[(i, j)] = self.dense_val[k * self.cols + j];
+            }
+        }
         out
     }
 
-    /// `out[i] (+)= (M x)[i]`, summing in stored (column) order.
+    /// `out[i] (+)= (M x)[i]`: sparse rows summed in stored (column) order, dense rows by
+    /// [`dot`].
     #[inline]
     fn mul_into(&self, x: &[f64], out: &mut [f64], add: bool) {
-        for (i, o) in out.iter_mut().enumerate().take(self.rows) {
+        let (out, x) = (&mut out[..self.rows], &x[..self.cols]);
+        for (i, o) in out.iter_mut().enumerate() {
+            let (a, b) = (self.start[i], self.start[i + 1]);
             let mut s = 0.0;
-            for k in self.start[i]..self.start[i + 1] {
-                s += self.val[k] * x[self.col[k]];
+            for (v, &j) in self.val[a..b].iter().zip(&self.col[a..b]) {
+                s += v * x[j];
             }
             if add {
                 *o += s;
             } else {
                 *o = s;
             }
+        }
+        for (row, &i) in self
+            .dense_val
+            .chunks_exact(self.cols.max(1))
+            .zip(&self.dense_rows)
+        {
+            out[i] += dot(row, x);
         }
     }
 }
@@ -270,5 +331,56 @@ impl Controller for ServedController {
     }
     fn step(&mut self, y: &[f64], u: &mut [f64]) {
         self.advance(y, u);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The hybrid sparse/dense step equals a plain dense state-space step (nalgebra products) to
+    /// rounding, for matrices with full, half-full, sparse and empty rows.
+    #[test]
+    fn hybrid_step_matches_dense_products() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (nk, p, m) = (37, 9, 3);
+        let mut fill = |r: usize, c: usize| {
+            Mat::from_fn(r, c, |i, _| {
+                let keep = match i % 4 {
+                    0 => true,
+                    1 => rng.random::<f64>() < 0.55,
+                    2 => rng.random::<f64>() < 0.1,
+                    _ => false,
+                };
+                if keep {
+                    rng.random::<f64>() * 0.4 - 0.2
+                } else {
+                    0.0
+                }
+            })
+        };
+        let (a, b, c, d) = (fill(nk, nk), fill(nk, p), fill(m, nk), fill(m, p));
+        let mut k = ServedController::from_dense(&a, &b, &c, &d).unwrap();
+        let (a2, b2, c2, d2) = k.dense();
+        assert_eq!(
+            (a2, b2, c2, d2),
+            (a.clone(), b.clone(), c.clone(), d.clone())
+        );
+        let mut xi = nalgebra::DVector::zeros(nk);
+        let mut u = vec![0.0; m];
+        for _ in 0..50 {
+            let y = nalgebra::DVector::from_fn(p, |_, _| rng.random::<f64>() - 0.5);
+            k.advance(y.as_slice(), &mut u);
+            let want = &c * &xi + &d * &y;
+            xi = &a * &xi + &b * &y;
+            for (got, w) in u.iter().zip(want.iter()) {
+                assert!((got - w).abs() <= 1e-12 * (1.0 + w.abs()), "{got} vs {w}");
+            }
+            for (got, w) in k.state().xi.iter().zip(xi.iter()) {
+                assert!((got - w).abs() <= 1e-12 * (1.0 + w.abs()), "{got} vs {w}");
+            }
+        }
     }
 }

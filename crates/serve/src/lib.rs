@@ -18,6 +18,7 @@
 //! See [`server`] for the transport and [`mod@bench`] for the throughput and ordering benchmark.
 #![warn(missing_docs)]
 
+pub mod affinity;
 pub mod bench;
 pub mod controller;
 pub mod protocol;

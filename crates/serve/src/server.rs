@@ -11,7 +11,7 @@ use crate::protocol::Session;
 use crate::ServeError;
 use std::io::{BufRead, BufReader, BufWriter, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
@@ -86,12 +86,15 @@ pub fn serve_stdio(template: &ServedController) -> Result<u64, ServeError> {
 pub struct Server {
     listener: TcpListener,
     template: ServedController,
+    /// CPU new connection threads are pinned to (`usize::MAX`: none).
+    cpu: Arc<AtomicUsize>,
 }
 
 /// A server running on a background thread ([`Server::spawn`]).
 #[derive(Debug)]
 pub struct RunningServer {
     addr: SocketAddr,
+    cpu: Arc<AtomicUsize>,
     stop: Arc<AtomicBool>,
     connections: Arc<AtomicU64>,
     thread: Option<JoinHandle<()>>,
@@ -113,7 +116,17 @@ impl Server {
             context: format!("binding {addr}"),
             source,
         })?;
-        Ok(Self { listener, template })
+        Ok(Self {
+            listener,
+            template,
+            cpu: Arc::new(AtomicUsize::new(usize::MAX)),
+        })
+    }
+
+    /// Pin the threads of connections accepted from now on to `cpu` (`None`: do not pin);
+    /// see [`crate::affinity`].
+    pub fn pin_connections(&self, cpu: Option<usize>) {
+        self.cpu.store(cpu.unwrap_or(usize::MAX), Ordering::SeqCst);
     }
 
     /// The bound address (with the actual port).
@@ -131,7 +144,13 @@ impl Server {
             let Ok(stream) = stream else { continue };
             connections.fetch_add(1, Ordering::SeqCst);
             let template = self.template.clone();
-            std::thread::spawn(move || handle_connection(&template, stream));
+            let cpu = self.cpu.load(Ordering::SeqCst);
+            std::thread::spawn(move || {
+                if cpu != usize::MAX {
+                    crate::affinity::pin_current_thread(cpu);
+                }
+                handle_connection(&template, stream)
+            });
         }
     }
 
@@ -146,12 +165,14 @@ impl Server {
     /// Serve on a background thread until [`RunningServer::shutdown`].
     pub fn spawn(self) -> RunningServer {
         let addr = self.local_addr();
+        let cpu = self.cpu.clone();
         let stop = Arc::new(AtomicBool::new(false));
         let connections = Arc::new(AtomicU64::new(0));
         let (s, c) = (stop.clone(), connections.clone());
         let thread = std::thread::spawn(move || self.accept_loop(s, c));
         RunningServer {
             addr,
+            cpu,
             stop,
             connections,
             thread: Some(thread),
@@ -172,6 +193,11 @@ impl RunningServer {
     /// The address clients connect to.
     pub fn addr(&self) -> SocketAddr {
         self.addr
+    }
+
+    /// As [`Server::pin_connections`].
+    pub fn pin_connections(&self, cpu: Option<usize>) {
+        self.cpu.store(cpu.unwrap_or(usize::MAX), Ordering::SeqCst);
     }
 
     /// Connections accepted so far.

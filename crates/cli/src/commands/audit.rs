@@ -1,9 +1,16 @@
 //! `sightline audit`: an adversarial search against the certificate of a saved controller
 //! (library: `sightline_robust::audit`).
 
-use crate::commands::synth::load_controller;
+use crate::commands::ss_file::{certify_state_space, load_any, AnyController};
 use crate::{exit, CliError};
-use sightline_robust::{audit, AuditReport, AuditSettings, CertificateSpec};
+use sightline_lti::response::closed_loop_responses;
+use sightline_robust::{audit, audit_taps, AuditReport, AuditSettings, CertificateSpec};
+
+/// Default steps per sequence for a state-space controller: `2 min(N, 200) + 1`, with `N` the
+/// horizon of its infinite-horizon norms (an FIR controller uses `2 T + 1`).
+pub fn default_state_space_steps(norm_horizon: usize) -> usize {
+    2 * norm_horizon.clamp(1, 200) + 1
+}
 
 /// Exit code 6: the audit found a violation of a certified bound (a bug in the certificate).
 pub const VIOLATION: i32 = 6;
@@ -23,8 +30,30 @@ pub fn run(
                 .into(),
         ));
     }
-    let file = load_controller(path)?;
-    Ok(audit(&file.system, &file.response, spec, settings)?)
+    match load_any(path)? {
+        AnyController::Fir(file) => Ok(audit(&file.system, &file.response, spec, settings)?),
+        AnyController::StateSpace(file) => {
+            // The certificate from the infinite-horizon norms; the simulation is the state-space
+            // loop itself: from rest, convolving with its taps 1..steps-1 is exact.
+            let (certificate, norms) = certify_state_space(&file.system, &file.controller, spec)?;
+            let steps = settings
+                .steps
+                .unwrap_or_else(|| default_state_space_steps(norms.horizon));
+            let taps = closed_loop_responses(&file.system, &file.controller, steps.max(2) - 1)?;
+            let settings = AuditSettings {
+                steps: Some(steps),
+                ..settings.clone()
+            };
+            Ok(audit_taps(
+                &file.system,
+                &taps.phi_xw,
+                &taps.phi_xe,
+                certificate,
+                spec,
+                &settings,
+            )?)
+        }
+    }
 }
 
 /// Exit code of an audit: 0 without a violation, [`VIOLATION`] with one.

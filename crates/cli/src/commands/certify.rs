@@ -1,8 +1,9 @@
 //! `sightline certify`: Theorem 4.1 for a saved controller and an error model.
 
-use crate::commands::synth::load_controller;
+use crate::commands::ss_file::{certify_state_space, load_any, AnyController};
 use crate::CliError;
 use serde::{Deserialize, Serialize};
+use sightline_lti::infinite_horizon::InfiniteHorizonNorms;
 use sightline_robust::{certify_response, Certificate, CertificateSpec};
 
 /// `--json` output of `certify`.
@@ -16,18 +17,28 @@ pub struct CertifyReport {
     pub spec: CertificateSpec,
     /// The full certificate record.
     pub certificate: Certificate,
+    /// For a state-space controller file: the infinite-horizon norms (with their proven tail
+    /// bounds) the certificate was computed from; `null` for an FIR file (exact finite sums).
+    #[serde(default)]
+    pub infinite_horizon: Option<InfiniteHorizonNorms>,
 }
 
 /// Certify a saved controller (validated first: a file that fails validation is an error, exit
 /// code 2, never a certificate).
 pub fn run(path: &std::path::Path, spec: &CertificateSpec) -> Result<CertifyReport, CliError> {
-    let file = load_controller(path)?;
-    let certificate = certify_response(&file.system, &file.response, spec)?;
+    let (certificate, infinite_horizon) = match load_any(path)? {
+        AnyController::Fir(file) => (certify_response(&file.system, &file.response, spec)?, None),
+        AnyController::StateSpace(file) => {
+            let (c, n) = certify_state_space(&file.system, &file.controller, spec)?;
+            (c, Some(n))
+        }
+    };
     Ok(CertifyReport {
         controller: path.display().to_string(),
         certified: certificate.verdict.is_certified(),
         spec: spec.clone(),
         certificate,
+        infinite_horizon,
     })
 }
 
@@ -43,6 +54,12 @@ pub fn print_human(r: &CertifyReport) -> String {
         "  ||[I 0] Phi_xe||_L1 = {:.6}{rows}, condition margin = {:.6}\n",
         c.inputs.phi_xe_l1, c.margin
     ));
+    if let Some(n) = &r.infinite_horizon {
+        s.push_str(&format!(
+            "  state-space controller: infinite-horizon norms, taps summed to N = {} plus a proven tail bound ({:.1e}); closed-loop spectral radius {:.6}\n",
+            n.horizon, n.phi_xe_tracked.tail_bound, n.spectral_radius
+        ));
+    }
     match (c.gamma, c.radius_bound) {
         (Some(g), Some(rad)) if r.certified => s.push_str(&format!(
             "  CERTIFIED under the error model (S = {}, R0 = {}, r = {}): perception errors stay below gamma = {g:.6}; the state stays within {rad:.6} of the training data\n",

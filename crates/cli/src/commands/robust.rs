@@ -43,6 +43,10 @@ pub struct RobustReport {
     pub solves: usize,
     /// What to change when infeasible.
     pub diagnosis: Option<String>,
+    /// The specification the certificate is computed for (error model, task, tracked states);
+    /// `reduce`, `certify` and `audit` reuse it from a saved file.
+    #[serde(default)]
+    pub certificate_spec: Option<sightline_robust::CertificateSpec>,
 }
 
 /// The robust problem of a config (which must have a `[robust]` table).
@@ -99,6 +103,7 @@ pub fn run(cfg: &Config) -> Result<(RobustSynthesis, RobustReport), CliError> {
         solve_seconds: r.seconds,
         solves: r.solves,
         diagnosis: r.diagnosis.clone(),
+        certificate_spec: Some(p.certificate_spec()),
     };
     Ok((r, rep))
 }

@@ -1,7 +1,7 @@
 //! `sightline serve`: a saved controller over line-delimited JSON (see `sightline_serve`), and
 //! `sightline bench --serve`.
 
-use crate::commands::synth::load_controller;
+use crate::commands::ss_file::{load_any, AnyController};
 use crate::CliError;
 use sightline_lti::StateSpace;
 use sightline_serve::bench::{bench_serve, ServeBenchReport, ServeBenchSettings};
@@ -10,10 +10,18 @@ use std::path::Path;
 
 /// The served controller and its plant, from a controller file.
 pub fn load_served(path: &Path) -> Result<(ServedController, StateSpace), CliError> {
-    let file = load_controller(path)?;
-    let ctrl = ServedController::from_sparse(&file.state_space)
-        .map_err(|e| CliError::invalid("state_space", format!("{}: {e}", path.display())))?;
-    if ctrl.p() != file.system.p() || ctrl.m() != file.system.m() {
+    let any = load_any(path)?;
+    let ctrl = match &any {
+        AnyController::Fir(file) => ServedController::from_sparse(&file.state_space)
+            .map_err(|e| CliError::invalid("state_space", format!("{}: {e}", path.display())))?,
+        AnyController::StateSpace(file) => {
+            let k = &file.controller;
+            ServedController::from_dense(&k.ak, &k.bk, &k.ck, &k.dk)
+                .map_err(|e| CliError::invalid("controller", format!("{}: {e}", path.display())))?
+        }
+    };
+    let file = any;
+    if ctrl.p() != file.system().p() || ctrl.m() != file.system().m() {
         return Err(CliError::invalid(
             "state_space.dk",
             format!(
@@ -21,16 +29,21 @@ pub fn load_served(path: &Path) -> Result<(ServedController, StateSpace), CliErr
                 path.display(),
                 ctrl.p(),
                 ctrl.m(),
-                file.system.p(),
-                file.system.m()
+                file.system().p(),
+                file.system().m()
             ),
         ));
     }
-    Ok((ctrl, file.system))
+    Ok((ctrl, file.system().clone()))
 }
 
 /// Serve until the listener fails (TCP) or stdin closes (`--stdio`).
-pub fn run(path: &Path, listen: Option<&str>, stdio: bool) -> Result<(), CliError> {
+pub fn run(
+    path: &Path,
+    listen: Option<&str>,
+    stdio: bool,
+    cpu: Option<usize>,
+) -> Result<(), CliError> {
     let (ctrl, _) = load_served(path)?;
     let what = format!(
         "{} (order {}, y of length {}, u of length {})",
@@ -42,6 +55,7 @@ pub fn run(path: &Path, listen: Option<&str>, stdio: bool) -> Result<(), CliErro
     match (listen, stdio) {
         (Some(addr), false) => {
             let server = Server::bind(addr, ctrl)?;
+            server.pin_connections(cpu);
             // stderr: stdout stays free for whoever wraps the server.
             eprintln!(
                 "serving {what} on {} (one JSON object per line; Ctrl-C stops)",
