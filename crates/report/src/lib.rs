@@ -17,6 +17,7 @@
 pub mod atomic;
 pub mod csv;
 mod error;
+pub mod heatmap;
 pub mod manifest;
 pub mod plot;
 pub mod table;

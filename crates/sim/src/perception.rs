@@ -118,7 +118,8 @@ impl<'a> Perceiver<'a> {
             });
         }
         let (h, w) = camera.image_shape();
-        let noisy = camera.config().pixel_noise_std > 0.0;
+        // Full renders whenever the image is not the separable outer product (noise, min-max).
+        let noisy = !camera.is_separable();
         Ok(Self {
             camera,
             map,
@@ -197,7 +198,8 @@ impl crate::pipeline::Camera for BlurryCircleCamera {
 
     fn blank_image(&self) -> PixelImage {
         let (h, w) = self.image_shape();
-        if self.config().pixel_noise_std > 0.0 {
+        // Dense whenever the image is not the outer product of its factors (noise, min-max).
+        if !self.is_separable() {
             PixelImage::Dense(vec![0.0; w * h])
         } else {
             PixelImage::Factors {
