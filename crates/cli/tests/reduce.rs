@@ -324,7 +324,8 @@ fn bad_state_space_files_exit_2() {
     );
     assert_eq!(run.code, Some(2), "{}", run.describe());
 
-    let cases: Vec<(&str, Box<dyn Fn(&mut Value)>, &str)> = vec![
+    type Edit = Box<dyn Fn(&mut Value)>;
+    let cases: Vec<(&str, Edit, &str)> = vec![
         (
             "bk_shape",
             Box::new(|v: &mut Value| {

@@ -383,7 +383,7 @@ mod tests {
                 Mat::from_element(1, 1, c),
             );
             let bt = BalancedTruncation::new(&k, &ReduceSettings::default()).unwrap();
-            let want = (b * c as f64).abs() / (1.0 - a * a);
+            let want = (b * c).abs() / (1.0 - a * a);
             let got = bt.hankel_singular_values()[0];
             assert!((got - want).abs() <= 1e-12 * want, "{got} vs {want}");
             // Order 1 of a first-order system: the same transfer function (balanced).

@@ -269,18 +269,15 @@ fn deviation(
     })
 }
 
+/// A certified-or-not reduced controller with its certificate and norms.
+type Kept = (StateSpaceController, Certificate, InfiniteHorizonNorms);
+
 fn row_for(
     bt: &BalancedTruncation,
     system: &StateSpace,
     spec: &CertificateSpec,
     r: usize,
-) -> Result<
-    (
-        OrderRow,
-        Option<(StateSpaceController, Certificate, InfiniteHorizonNorms)>,
-    ),
-    CliError,
-> {
+) -> Result<(OrderRow, Option<Kept>), CliError> {
     let red = bt.truncate(r)?;
     match certify_state_space(system, &red.controller, spec) {
         Ok((c, n)) => Ok((
