@@ -319,6 +319,10 @@ enum Command {
         /// L1 controller instead of the syntheses.
         #[arg(long, conflicts_with = "closed_loop")]
         audit: bool,
+        /// Time the figures of issue 11 instead: `reproduce synthetic` of the authors-v1 preset
+        /// and the committed 8 x 8 sweep (examples/sweeps/blob-speed.toml), each from cold.
+        #[arg(long, conflicts_with = "closed_loop")]
+        regimes: bool,
         /// Time visual odometry instead: the database build (200 rendered frames) and one
         /// localisation on one thread, at 800 x 600 and at the experiment's resolution.
         #[arg(long, conflicts_with = "closed_loop")]
@@ -834,6 +838,7 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             frames,
             scaling,
             audit: audit_bench,
+            regimes: regimes_bench,
             vo,
             vo_queries,
             serve: serve_file,
@@ -849,6 +854,9 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             }
             if audit_bench {
                 return bench_audit(runs, json);
+            }
+            if regimes_bench {
+                return sightline::commands::regimes::bench(json);
             }
             if vo {
                 return bench::run_vo(vo_queries, json);

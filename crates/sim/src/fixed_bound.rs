@@ -109,6 +109,11 @@ pub fn problem(cfg: &DesignSettings, kind: ControllerKind) -> Result<SynthesisPr
 /// Most problems kept by [`synthesize_once`] (beyond it the store starts afresh).
 const STORE_LIMIT: usize = 64;
 
+type Store = std::sync::Mutex<std::collections::HashMap<String, sightline_sls::Synthesis>>;
+
+/// Solved fixed-bound problems, by key (see [`synthesize_once`]).
+static STORE: std::sync::OnceLock<Store> = std::sync::OnceLock::new();
+
 /// `synthesize(problem, settings)`, solved once per process for each distinct problem.
 ///
 /// A fixed-bound design does not depend on the data (only on `dt`, `B`, the horizon, the bounds
@@ -121,9 +126,6 @@ pub fn synthesize_once(
     problem: &SynthesisProblem,
     settings: &sightline_sls::SolverSettings,
 ) -> Result<sightline_sls::Synthesis, SimError> {
-    use std::collections::HashMap;
-    use std::sync::{Mutex, OnceLock};
-    static STORE: OnceLock<Mutex<HashMap<String, sightline_sls::Synthesis>>> = OnceLock::new();
     let key = serde_json::to_string(&(problem, settings)).map_err(|source| SimError::Json {
         what: "fixed-bound synthesis key",
         source,
@@ -144,6 +146,13 @@ pub fn synthesize_once(
     }
     m.insert(key, s.clone());
     Ok(s)
+}
+
+/// Empties the store of [`synthesize_once`] (so that a benchmark times its syntheses from cold).
+pub fn clear_store() {
+    if let Some(m) = STORE.get() {
+        m.lock().unwrap_or_else(|p| p.into_inner()).clear();
+    }
 }
 
 /// Designs one controller of the fixed-bound family; its certificate (Theorem 4.1) is the one

@@ -6,6 +6,7 @@ pub mod certify;
 pub mod controller_file;
 pub mod export;
 pub mod necessity;
+pub mod regimes;
 pub mod render;
 pub mod robust;
 pub mod serve;

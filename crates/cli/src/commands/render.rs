@@ -366,7 +366,7 @@ pub struct RenderBench {
 }
 
 /// User + system CPU seconds of this process so far (`/proc/self/stat`, fields 14 and 15).
-fn cpu_seconds() -> Option<f64> {
+pub(crate) fn cpu_seconds() -> Option<f64> {
     let s = std::fs::read_to_string("/proc/self/stat").ok()?;
     let rest = s.rsplit_once(')')?.1;
     let f: Vec<&str> = rest.split_whitespace().collect();
