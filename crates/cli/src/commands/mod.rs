@@ -8,6 +8,7 @@ pub mod controller_file;
 pub mod export;
 pub mod necessity;
 pub mod reduce;
+pub mod regimes;
 pub mod render;
 pub mod robust;
 pub mod serve;
