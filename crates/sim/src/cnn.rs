@@ -165,6 +165,11 @@ pub struct CnnSettings {
     /// Hold-out positions (drawn like the training positions, another seed; rendered at the
     /// loop's tangent heading) for the error profile near the data \[2000\].
     pub holdout_frames: usize,
+    /// Training positions used as the error model's training points `x_d` (an evenly strided
+    /// subset of the training frames' positions, at the tangent heading; all of them when there
+    /// are fewer) \[5000: one every 1.3 cm of the loop at 40 m per unit and 30,000 frames; the slope
+    /// is estimated around every one of them\].
+    pub error_model_points: usize,
     /// Features as Coates and Ng (`features.seed` is added to the run's derived seed)
     /// \[6 x 6 patches, `K = 32`, ReLU, max pooling over a 6 x 8 grid: 1,536 features\].
     pub features: FeatureSettings,
@@ -182,6 +187,7 @@ impl Default for CnnSettings {
             data: DenseDataSettings::default(),
             validation_frames: 3000,
             holdout_frames: 2000,
+            error_model_points: 5000,
             features: FeatureSettings {
                 pooling: [6, 8],
                 ..FeatureSettings::default()
@@ -202,6 +208,13 @@ impl CnnSettings {
                 "map.cnn.validation_frames",
                 self.validation_frames,
                 "an integer in 2..=100000",
+            ));
+        }
+        if !(1..=200_000).contains(&self.error_model_points) {
+            return Err(invalid(
+                "map.cnn.error_model_points",
+                self.error_model_points,
+                "an integer in 1..=200000",
             ));
         }
         if !(1..=100_000).contains(&self.holdout_frames) {
@@ -628,8 +641,12 @@ pub fn accuracy(map: &ConvMap, frames: &PosedFrames) -> Result<FrameAccuracy, Si
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CnnBench {
     /// Features of one image at the working resolution, images per second on all cores (median
-    /// of repeated passes over the training frames, one image per rayon task).
+    /// of repeated passes over the training frames, one image per rayon task; wall clock).
     pub features_images_per_second: f64,
+    /// The same passes per second of process CPU time (user + system, all threads): the rate
+    /// of one core, so `threads * features_images_per_cpu_second` is what an idle machine with
+    /// `threads` cores does, whatever else was running during the measurement.
+    pub features_images_per_cpu_second: Option<f64>,
     /// Dictionary (patch sample + whitening + spherical k-means) + the features of the training
     /// and validation frames + ridge (with its `lambda` search) on the training frames, seconds
     /// (rendering not included).
@@ -660,6 +677,17 @@ pub struct CnnBench {
     pub load_average: Option<String>,
 }
 
+/// CPU time of this process (user + system, all threads) in seconds, from `/proc/self/stat`
+/// (clock ticks of 1/100 s), if readable.
+pub fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which is in parentheses and may contain spaces).
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let (u, s): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
+    Some((u + s) / 100.0)
+}
+
 /// The machine's load average (`/proc/loadavg`), if readable.
 pub fn load_average() -> Option<String> {
     std::fs::read_to_string("/proc/loadavg")
@@ -677,16 +705,31 @@ pub fn bench_cnn(settings: &CnnSettings, repeats: usize) -> Result<CnnBench, Sim
     let data = dense_data(&scene, &plant, settings, &seeds, 1.0, &|| {})?;
     let render_fps =
         (data.train.len() + data.validation.len()) as f64 / data.render_seconds.max(1e-9);
-    let stack = data.train.stack()?;
-    let rate = sightline_convfeat::bench::bench_features(
-        &stack,
-        &settings.map_settings(seeds.features),
-        repeats,
-    )?;
     let fit = fit_cnn(&data, settings, &seeds)?;
+    let ex = fit.map.extractor();
+    let images = &data.train.images;
+    // Warm-up pass, then `repeats` timed passes (wall and process CPU time).
+    let mut checksum = ex.extract_batch(images)?[0] as f64;
+    let (mut wall, mut cpu) = (Vec::new(), Vec::new());
+    for _ in 0..repeats.max(1) {
+        let (t, c0) = (Instant::now(), process_cpu_seconds());
+        let f = ex.extract_batch(images)?;
+        let dt = t.elapsed().as_secs_f64();
+        checksum += f[f.len() / 2] as f64;
+        wall.push(data.train.len() as f64 / dt);
+        if let (Some(a), Some(b)) = (c0, process_cpu_seconds()) {
+            cpu.push(data.train.len() as f64 / (b - a).max(1e-9));
+        }
+    }
+    std::hint::black_box(checksum);
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied()
+    };
     let validation = accuracy(&fit.map, &data.validation)?;
     Ok(CnnBench {
-        features_images_per_second: rate.images_per_second,
+        features_images_per_second: median(wall).unwrap_or(f64::NAN),
+        features_images_per_cpu_second: median(cpu),
         fit_seconds: fit.times.total,
         fit_times: fit.times,
         training_frames: data.train.len(),

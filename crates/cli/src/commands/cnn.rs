@@ -59,6 +59,13 @@ pub fn bench(
             b.feature_len,
             b.threads
         );
+        if let Some(c) = b.features_images_per_cpu_second {
+            println!(
+                "features per CPU-second: {c:.0} images (one core; {} cores: {:.0} images/s on an idle machine)",
+                b.threads,
+                c * b.threads as f64
+            );
+        }
         println!(
             "fit on {} frames: {:.2} s (dictionary {:.2} s, features {:.2} s, ridge {:.2} s); \
              validation position RMS {:.4} state units ({:.2} m), heading RMS {:.2} deg",

@@ -13,8 +13,9 @@
 //! 3. the error model's data. The image depends on the heading as well as the position, and the
 //!    pipeline evaluates a position at the heading of its nearest training state. So that this
 //!    is the heading a vehicle following the loop has there (and the error a function of the
-//!    position, as Lemma 3.1 needs), the training states `x_d` are the training **positions**
-//!    at the loop's tangent heading, and `e_d` is measured on frames rendered at those states;
+//!    position, as Lemma 3.1 needs), the training states `x_d` are training **positions** (an
+//!    evenly strided subset of `map.cnn.error_model_points`) at the loop's tangent heading, and
+//!    `e_d` is measured on frames rendered at those states;
 //!    the hold-out states (`map.cnn.holdout_frames`, positions drawn like the training ones,
 //!    another seed) likewise. The spread headings of the training frames make the map robust to
 //!    the headings of the closed loop, which are not the tangent's.
@@ -199,7 +200,14 @@ impl DashboardMap for CnnMap {
         // The error model's data: training and hold-out positions at the tangent heading.
         let centre = ctx.camera.reference.centre;
         let to_state = |x: &crate::pipeline::State| tangent_state([x[0], x[2]], centre, speed);
-        let train_states: Vec<_> = data.train.states.iter().map(to_state).collect();
+        let stride = data.train.len().div_ceil(s.error_model_points.max(1));
+        let train_states: Vec<_> = data
+            .train
+            .states
+            .iter()
+            .step_by(stride)
+            .map(to_state)
+            .collect();
         let hold_poses = dense_poses(scene, plant, &s.data, s.holdout_frames, seeds.holdout);
         let hold_states: Vec<_> = hold_poses
             .iter()
