@@ -7,6 +7,7 @@ pub mod cnn;
 pub mod controller_file;
 pub mod export;
 pub mod necessity;
+pub mod regimes;
 pub mod render;
 pub mod robust;
 pub mod serve;
