@@ -401,6 +401,12 @@ enum Command {
         /// `reproduce dashboard` defaults when omitted).
         #[arg(long, value_name = "FILE", requires = "cnn")]
         cnn_config: Option<PathBuf>,
+        /// --cnn: instead, the diagnosis of the map's error: along / across the loop, by arc,
+        /// against the training size, the linear readout against the piecewise one (and the
+        /// sector counts of this comma-separated list), and the error oracle's heading rule
+        /// against the slope.
+        #[arg(long, value_name = "S1,S2,..", requires = "cnn", num_args = 0..=1, default_missing_value = "")]
+        cnn_diagnose: Option<String>,
     },
     /// Serve a saved controller to another program's loop over line-delimited JSON.
     Serve {
@@ -970,12 +976,21 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             cnn,
             cnn_filters,
             cnn_config,
+            cnn_diagnose,
         } => {
             if runs == 0 {
                 return Err(CliError::Usage("--runs must be at least 1".into()));
             }
             if render_bench {
                 return render::bench_command(width, height, frames, scaling, json);
+            }
+            if let Some(list) = cnn_diagnose {
+                return sightline::commands::cnn::diagnose(
+                    &list,
+                    quick,
+                    cnn_config.as_deref(),
+                    json,
+                );
             }
             if let Some(list) = cnn_filters {
                 return sightline::commands::cnn::filters(

@@ -75,6 +75,14 @@ pub fn bench_fit<P: Pixel>(
     settings: &ConvMapSettings,
 ) -> Result<FitTimes, ConvFeatError> {
     let names = (0..outputs).map(|i| format!("y{i}")).collect();
-    let fit = fit_conv_map(train, train_targets, val, val_targets, names, settings)?;
+    let fit = fit_conv_map(
+        train,
+        train_targets,
+        val,
+        val_targets,
+        names,
+        settings,
+        None,
+    )?;
     Ok(fit.times)
 }

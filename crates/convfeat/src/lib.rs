@@ -14,7 +14,9 @@
 //!    soft-threshold encoder `max(0, D^T x - alpha)`, max pooling over an `R x C` grid.
 //! 5. [`readout`]: ridge regression from standardised features to targets, `lambda` chosen per
 //!    output on a validation set (faer Cholesky), every solve verified.
-//! 6. [`map`]: the fitted map ([`ConvMap`]), saved and loaded bit-exactly as JSON.
+//! 6. [`sectors`] (optional, beyond the paper): a piecewise-linear readout, one ridge readout per
+//!    sector of a loop, the sector chosen from the features by the global readout's estimate.
+//! 7. [`map`]: the fitted map ([`ConvMap`]), saved and loaded bit-exactly as JSON.
 //!
 //! # Conventions
 //! - Images are row-major `f32` on the 0-255 scale, row 0 at the top.
@@ -31,6 +33,7 @@ mod linalg;
 pub mod map;
 pub mod patches;
 pub mod readout;
+pub mod sectors;
 pub mod synthetic;
 pub mod whiten;
 
@@ -43,5 +46,8 @@ pub use patches::{
 };
 pub use readout::{
     fit_readout, readout_mse, FeatureRows, LambdaScore, LinearReadout, ReadoutFit, ReadoutSettings,
+};
+pub use sectors::{
+    fit_sector_readout, SectorData, SectorFitReport, SectorGeometry, SectorReadout, SectorSettings,
 };
 pub use whiten::{Whitening, ZCA_EPSILON};

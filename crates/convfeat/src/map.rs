@@ -10,6 +10,9 @@ use crate::error::{check_len, check_positive_size, ConvFeatError};
 use crate::features::{FeatureExtractor, FeatureFitReport, FeatureSettings, Scratch};
 use crate::patches::{ImageStack, Pixel};
 use crate::readout::{fit_readout, FeatureRows, LinearReadout, ReadoutFit, ReadoutSettings};
+use crate::sectors::{
+    fit_sector_readout, SectorFitReport, SectorGeometry, SectorReadout, SectorSettings,
+};
 
 /// `format` field of a saved map.
 pub const MAP_FORMAT: &str = "sightline-convfeat-map";
@@ -24,23 +27,29 @@ pub struct ConvMapSettings {
     pub features: FeatureSettings,
     /// The readout.
     pub readout: ReadoutSettings,
+    /// The piecewise-linear readout over sectors of a loop (off by default: `count = 0`; needs
+    /// [`fit_conv_map`]'s `geometry`).
+    pub sectors: SectorSettings,
 }
 
 impl ConvMapSettings {
     /// Checks every field.
     pub fn validate(&self) -> Result<(), ConvFeatError> {
         self.features.validate()?;
-        self.readout.validate()
+        self.readout.validate()?;
+        self.sectors.validate()
     }
 }
 
-/// A fitted map `image -> R^q`: `y = b + A features(image)`.
+/// A fitted map `image -> R^q`: `y = b + A features(image)`, optionally refined by a
+/// piecewise-linear readout over sectors ([`crate::sectors`]; gated by `y`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "MapFile", into = "MapFile")]
 pub struct ConvMap {
     extractor: FeatureExtractor,
     readout: LinearReadout,
     outputs: Vec<String>,
+    sectors: Option<SectorReadout>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -51,6 +60,9 @@ struct MapFile {
     outputs: Vec<String>,
     extractor: FeatureExtractor,
     readout: LinearReadout,
+    /// Absent in maps without a piecewise readout (and in files written before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    sectors: Option<SectorReadout>,
 }
 
 impl TryFrom<MapFile> for ConvMap {
@@ -64,7 +76,11 @@ impl TryFrom<MapFile> for ConvMap {
                 expected: "sightline-convfeat-map version 1",
             });
         }
-        ConvMap::new(f.extractor, f.readout, f.outputs)
+        let map = ConvMap::new(f.extractor, f.readout, f.outputs)?;
+        match f.sectors {
+            Some(s) => map.with_sectors(s),
+            None => Ok(map),
+        }
     }
 }
 
@@ -76,6 +92,7 @@ impl From<ConvMap> for MapFile {
             outputs: m.outputs,
             extractor: m.extractor,
             readout: m.readout,
+            sectors: m.sectors,
         }
     }
 }
@@ -100,8 +117,10 @@ pub struct ConvMapFit {
     pub map: ConvMap,
     /// Whitening and dictionary.
     pub features: FeatureFitReport,
-    /// Readout fit and validation scores.
+    /// Readout fit and validation scores (the global readout: the gate of the sectors).
     pub readout: ReadoutFit,
+    /// The sectors' fits, when the piecewise readout is on.
+    pub sectors: Option<SectorFitReport>,
     /// Timings.
     pub times: FitTimes,
 }
@@ -123,7 +142,37 @@ impl ConvMap {
             extractor,
             readout,
             outputs,
+            sectors: None,
         })
+    }
+
+    /// The map with a piecewise-linear readout refining the global one.
+    pub fn with_sectors(mut self, sectors: SectorReadout) -> Result<Self, ConvFeatError> {
+        check_len(
+            "sector readout input (feature length)",
+            self.extractor.feature_len(),
+            sectors.input_dim(),
+        )?;
+        check_len(
+            "sector readout outputs",
+            self.output_dim(),
+            sectors.output_dim(),
+        )?;
+        self.sectors = Some(sectors);
+        Ok(self)
+    }
+
+    /// The map without its piecewise readout (the global linear map alone).
+    pub fn without_sectors(&self) -> Self {
+        Self {
+            sectors: None,
+            ..self.clone()
+        }
+    }
+
+    /// The piecewise readout, if any.
+    pub fn sectors(&self) -> Option<&SectorReadout> {
+        self.sectors.as_ref()
     }
 
     /// The feature extractor.
@@ -151,6 +200,7 @@ impl ConvMap {
         MapWorkspace {
             scratch: self.extractor.scratch(),
             features: vec![0.0; self.extractor.feature_len()],
+            tmp: vec![0.0; 2 * self.output_dim()],
         }
     }
 
@@ -167,7 +217,8 @@ impl ConvMap {
         }
         self.extractor
             .extract(image, &mut ws.scratch, &mut ws.features)?;
-        self.readout.apply(&ws.features, out);
+        ws.tmp.resize(2 * self.output_dim(), 0.0);
+        self.apply_readout(&ws.features, out, &mut ws.tmp);
         Ok(())
     }
 
@@ -185,8 +236,19 @@ impl ConvMap {
         let mut out = vec![0.0; features.len() / m * q];
         out.par_chunks_mut(q)
             .zip(features.par_chunks(m))
-            .for_each(|(o, f)| self.readout.apply(f, o));
+            .for_each_init(
+                || vec![0.0; 2 * q],
+                |tmp, (o, f)| self.apply_readout(f, o, tmp),
+            );
         out
+    }
+
+    /// The global readout, then the sectors' refinement if any.
+    fn apply_readout(&self, features: &[f32], out: &mut [f64], tmp: &mut [f64]) {
+        self.readout.apply(features, out);
+        if let Some(s) = &self.sectors {
+            s.refine(features, out, tmp);
+        }
     }
 
     /// Writes the map as JSON (shortest round-trip floats: reloads bit for bit), atomically.
@@ -222,10 +284,13 @@ impl ConvMap {
 pub struct MapWorkspace {
     scratch: Scratch,
     features: Vec<f32>,
+    tmp: Vec<f64>,
 }
 
 /// Learns the dictionary and whitening from `train`, computes features, and fits the readout
-/// to `train_targets` (row-major `n x outputs.len()`), choosing `lambda` on `(val, val_targets)`.
+/// to `train_targets` (row-major `n x outputs.len()`), choosing `lambda` on `(val, val_targets)`;
+/// with `settings.sectors.count > 0`, also the piecewise readout over the sectors of
+/// `geometry` (required then).
 pub fn fit_conv_map<P: Pixel>(
     train: &ImageStack<'_, P>,
     train_targets: &[f64],
@@ -233,6 +298,7 @@ pub fn fit_conv_map<P: Pixel>(
     val_targets: &[f64],
     outputs: Vec<String>,
     settings: &ConvMapSettings,
+    geometry: Option<SectorGeometry>,
 ) -> Result<ConvMapFit, ConvFeatError> {
     settings.validate()?;
     check_positive_size("outputs", outputs.len())?;
@@ -264,12 +330,38 @@ pub fn fit_conv_map<P: Pixel>(
         outputs.len(),
         &settings.readout,
     )?;
+    let mut map = ConvMap::new(extractor, readout.readout.clone(), outputs)?;
+    let mut sectors = None;
+    if settings.sectors.count > 0 {
+        let geometry = geometry.ok_or(ConvFeatError::OutOfRange {
+            what: "sectors.count",
+            value: settings.sectors.count.to_string(),
+            expected: "0: a piecewise readout needs the loop's geometry (none given)".into(),
+        })?;
+        let (sec, rep) = fit_sector_readout(
+            &FeatureRows {
+                values: &ft,
+                dim: m,
+            },
+            train_targets,
+            &FeatureRows {
+                values: &fv,
+                dim: m,
+            },
+            val_targets,
+            map.output_dim(),
+            geometry,
+            &settings.sectors,
+        )?;
+        map = map.with_sectors(sec)?;
+        sectors = Some(rep);
+    }
     let t_total = t0.elapsed().as_secs_f64();
-    let map = ConvMap::new(extractor, readout.readout.clone(), outputs)?;
     Ok(ConvMapFit {
         map,
         features: report,
         readout,
+        sectors,
         times: FitTimes {
             dictionary: t_dict,
             features: t_feat - t_dict,

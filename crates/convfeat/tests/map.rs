@@ -1,7 +1,9 @@
 //! End-to-end checks of the convolutional map on posed synthetic images.
 
 use sightline_convfeat::synthetic::blob_images;
-use sightline_convfeat::{fit_conv_map, ConvMap, ConvMapSettings, FeatureSettings, ImageStack};
+use sightline_convfeat::{
+    fit_conv_map, ConvMap, ConvMapSettings, FeatureSettings, ImageStack, SectorGeometry,
+};
 
 const H: usize = 24;
 const W: usize = 32;
@@ -47,6 +49,7 @@ fn fitted_map_beats_the_mean_predictor_by_a_wide_margin() {
         &yv,
         vec!["a".into(), "b".into()],
         &settings(),
+        None,
     )
     .unwrap();
     let pred = fit.map.predict_batch(&xh).unwrap();
@@ -67,17 +70,41 @@ fn fitted_map_beats_the_mean_predictor_by_a_wide_margin() {
 
 #[test]
 fn saved_map_reloads_bit_for_bit() {
+    for sectors in [0, 4] {
+        saved_map_reloads_bit_for_bit_with(sectors);
+    }
+}
+
+/// `sectors = 0`: the global linear map; `4`: with a piecewise readout over four sectors about
+/// the middle of the targets' range.
+fn saved_map_reloads_bit_for_bit_with(sectors: usize) {
     let (xt, yt) = blob_images(400, H, W, 5);
     let (xv, yv) = blob_images(100, H, W, 6);
+    let mut s = settings();
+    s.sectors.count = sectors;
+    s.sectors.window = 2.0;
+    let mean = |j: usize| yt.iter().skip(j).step_by(2).sum::<f64>() / 400.0;
+    let geometry = SectorGeometry {
+        outputs: [0, 1],
+        centre: [mean(0), mean(1)],
+    };
     let fit = fit_conv_map(
         &ImageStack::new(&xt, H, W).unwrap(),
         &yt,
         &ImageStack::new(&xv, H, W).unwrap(),
         &yv,
         vec!["a".into(), "b".into()],
-        &settings(),
+        &s,
+        Some(geometry),
     )
     .unwrap();
+    assert_eq!(fit.map.sectors().map(|r| r.count()).unwrap_or(0), sectors);
+    // The sectors refine the global map: its predictions differ from the global readout's.
+    if sectors > 0 {
+        let a = fit.map.predict_batch(&xv).unwrap();
+        let b = fit.map.without_sectors().predict_batch(&xv).unwrap();
+        assert_ne!(a, b);
+    }
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("map.json");
     fit.map.save_json(&path).unwrap();

@@ -33,6 +33,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use sightline_convfeat::{
     ConvMap, ConvMapFit, ConvMapSettings, FeatureSettings, ImageStack, ReadoutSettings,
+    SectorGeometry, SectorSettings,
 };
 use sightline_scene::{render_into, CameraSpec, Frame, PlantToPose, Pose, Scene, SceneSettings};
 
@@ -175,6 +176,9 @@ pub struct CnnSettings {
     pub features: FeatureSettings,
     /// Ridge readout (the `lambda` grid).
     pub readout: ReadoutSettings,
+    /// The piecewise-linear readout over sectors of the loop (`sightline_convfeat::sectors`;
+    /// beyond the paper: `count = 0` is the paper's single linear map).
+    pub sectors: SectorSettings,
     /// Write the training frames as `training_frames.npz` (uint8 images, about 3 KB per frame
     /// at 64 x 48) \[true\].
     pub save_training_data: bool,
@@ -193,6 +197,11 @@ impl Default for CnnSettings {
                 ..FeatureSettings::default()
             },
             readout: ReadoutSettings::default(),
+            sectors: SectorSettings {
+                count: 16,
+                window: 2.0,
+                ..SectorSettings::default()
+            },
             save_training_data: true,
         }
     }
@@ -247,6 +256,7 @@ impl CnnSettings {
         ConvMapSettings {
             features,
             readout: self.readout.clone(),
+            sectors: self.sectors.clone(),
         }
     }
 }
@@ -522,6 +532,8 @@ pub struct DenseData {
     pub validation: PosedFrames,
     /// Wall time of the rendering (seconds).
     pub render_seconds: f64,
+    /// The reference loop's centre, state units (the sectors' geometry).
+    pub centre: [f64; 2],
 }
 
 /// Renders the dense training and validation frames of `settings` (`progress` once per frame).
@@ -556,6 +568,10 @@ pub fn dense_data(
         train,
         validation,
         render_seconds: t.elapsed().as_secs_f64(),
+        centre: scene
+            .reference_loop()
+            .in_state_units(plant.metres_per_unit)
+            .0,
     })
 }
 
@@ -573,6 +589,10 @@ pub fn fit_cnn(
         &data.validation.labels,
         LABELS.iter().map(|s| s.to_string()).collect(),
         &settings.map_settings(seeds.features),
+        Some(SectorGeometry {
+            outputs: [0, 1],
+            centre: data.centre,
+        }),
     )?)
 }
 
@@ -834,6 +854,457 @@ pub fn filter_table(
         });
     }
     Ok(rows)
+}
+
+/// A map's position error split along the loop (`along`: the tangent at the true position's
+/// phase) and across it (`cross`: the outward normal), in metres, plus the heading error.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ErrorSplit {
+    /// Frames.
+    pub frames: usize,
+    /// RMS of the along-track error, metres.
+    pub along_rms_m: f64,
+    /// RMS of the cross-track error, metres.
+    pub cross_rms_m: f64,
+    /// Median `|along|`, metres.
+    pub along_median_m: f64,
+    /// Median `|cross|`, metres.
+    pub cross_median_m: f64,
+    /// RMS heading error, degrees.
+    pub heading_rms_degrees: f64,
+    /// `||p_hat - p||_inf`: median, 90 % quantile, largest, metres.
+    pub inf_m: [f64; 3],
+    /// Median `||p_hat - p||_inf` per eighth of the loop (arc `a` covers phases
+    /// `[a, a + 1) * 45` degrees from the loop's start), metres.
+    pub inf_median_by_arc_m: Vec<f64>,
+}
+
+/// The split of `predictions` (`n x 4`) against `frames` on a loop centred at `centre`.
+pub fn error_split(
+    predictions: &[f64],
+    frames: &PosedFrames,
+    centre: [f64; 2],
+    metres_per_unit: f64,
+) -> ErrorSplit {
+    let mut along = Vec::new();
+    let mut cross = Vec::new();
+    let mut inf = Vec::new();
+    let mut arcs: Vec<Vec<f64>> = vec![Vec::new(); 8];
+    let mut he = 0.0;
+    for (p, l) in predictions.chunks(4).zip(frames.labels.chunks(4)) {
+        let e = [p[0] - l[0], p[1] - l[1]];
+        let phi = loop_phase([l[0], l[1]], centre);
+        let (sn, cs) = phi.sin_cos();
+        // Tangent (cos, sin) of the counter-clockwise loop; outward normal (sin, -cos).
+        along.push((e[0] * cs + e[1] * sn) * metres_per_unit);
+        cross.push((e[0] * sn - e[1] * cs) * metres_per_unit);
+        let i = e[0].abs().max(e[1].abs()) * metres_per_unit;
+        inf.push(i);
+        let a =
+            ((phi.rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU * 8.0) as usize).min(7);
+        arcs[a].push(i);
+        let dh = (p[3].atan2(p[2]) - l[3].atan2(l[2]) + std::f64::consts::PI)
+            .rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        he += dh * dh;
+    }
+    let n = inf.len();
+    let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
+    let median_abs = |v: &[f64]| {
+        let mut a: Vec<f64> = v.iter().map(|x| x.abs()).collect();
+        a.sort_by(f64::total_cmp);
+        quantile(&a, 0.5)
+    };
+    let (along_rms_m, cross_rms_m) = (rms(&along), rms(&cross));
+    let (along_median_m, cross_median_m) = (median_abs(&along), median_abs(&cross));
+    inf.sort_by(f64::total_cmp);
+    ErrorSplit {
+        frames: n,
+        along_rms_m,
+        cross_rms_m,
+        along_median_m,
+        cross_median_m,
+        heading_rms_degrees: (he / n.max(1) as f64).sqrt().to_degrees(),
+        inf_m: [
+            quantile(&inf, 0.5),
+            quantile(&inf, 0.9),
+            inf.last().copied().unwrap_or(f64::NAN),
+        ],
+        inf_median_by_arc_m: arcs.iter().map(|v| median_abs(v)).collect(),
+    }
+}
+
+/// One readout of [`diagnose_cnn`]: fitted on `training_frames` (an evenly strided subset of
+/// the training frames), evaluated on them, on the validation frames and on the hold-out
+/// positions (tangent heading).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosisRow {
+    /// `linear` (the paper's single linear map) or `sectors S` (the piecewise readout).
+    pub readout: String,
+    /// Training frames of the fit.
+    pub training_frames: usize,
+    /// On its own training frames.
+    pub training: ErrorSplit,
+    /// On the validation frames (headings spread as in training).
+    pub validation: ErrorSplit,
+    /// On the hold-out positions at the tangent heading.
+    pub holdout: ErrorSplit,
+    /// Seconds of the readout fit.
+    pub fit_seconds: f64,
+}
+
+/// The slope ratio `max ||e(x) - e(x_d)||_inf / ||x - x_d||_inf` over lattice points `x` within
+/// `radius` of training positions `x_d`, with the lattice point's heading taken two ways.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeadingSlopeCheck {
+    /// Ball radius `r` (state units).
+    pub radius: f64,
+    /// Lattice spacing (state units).
+    pub spacing: f64,
+    /// Training positions `x_d` (tangent heading).
+    pub centres: usize,
+    /// Lattice points evaluated.
+    pub lattice_points: usize,
+    /// `S_hat` with the heading of the nearest training position (the pipeline's rule).
+    pub slope_nearest_heading: f64,
+    /// `S_hat` with the loop's tangent at the lattice point's own phase (a smooth heading).
+    pub slope_tangent_heading: f64,
+    /// Largest heading difference between the two rules over the lattice, degrees.
+    pub max_heading_difference_degrees: f64,
+    /// Median over the lattice points of the ratio at the nearest `x_d`, both rules.
+    pub median_ratio: [f64; 2],
+    /// The pairs `(distance, ||e(x) - e(x_d)||_inf)` (state units) of the five largest ratios
+    /// (nearest-heading rule).
+    pub worst: Vec<(f64, f64)>,
+}
+
+/// What `sightline bench --cnn --cnn-diagnose` measures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CnnDiagnosis {
+    /// Filters, pooling, features.
+    pub filters: usize,
+    /// Pooling grid.
+    pub pooling: [usize; 2],
+    /// Feature length.
+    pub feature_len: usize,
+    /// Rows: the linear map and the sectors at each training size, then other sector counts.
+    pub rows: Vec<DiagnosisRow>,
+    /// The heading rule of the error oracle against the slope (both maps).
+    pub heading_check: Vec<(String, HeadingSlopeCheck)>,
+    /// Load average at the end.
+    pub load_average: Option<String>,
+}
+
+fn strided(frames: &PosedFrames, stride: usize) -> Vec<usize> {
+    (0..frames.len()).step_by(stride.max(1)).collect()
+}
+
+fn rows_of(features: &[f32], m: usize, rows: &[usize]) -> Vec<f32> {
+    let mut out = Vec::with_capacity(rows.len() * m);
+    for &i in rows {
+        out.extend_from_slice(&features[i * m..(i + 1) * m]);
+    }
+    out
+}
+
+fn frames_of(frames: &PosedFrames, rows: &[usize]) -> PosedFrames {
+    let len = frames.height * frames.width;
+    PosedFrames {
+        height: frames.height,
+        width: frames.width,
+        states: rows.iter().map(|&i| frames.states[i]).collect(),
+        labels: rows
+            .iter()
+            .flat_map(|&i| frames.labels[4 * i..4 * i + 4].iter().copied())
+            .collect(),
+        images: rows
+            .iter()
+            .flat_map(|&i| frames.images[i * len..(i + 1) * len].iter().copied())
+            .collect(),
+    }
+}
+
+/// `sightline bench --cnn --cnn-diagnose`: one set of dense frames and one dictionary; the
+/// linear readout and the piecewise readout (`settings.sectors`, `count` 16 when off) fitted on
+/// 1/10, 1/3 and all of the training frames, the sector counts of `sector_counts` on all of
+/// them; each evaluated on its training frames, the validation frames and `holdout` positions
+/// at the tangent heading, with the error split along and across the loop. Then the slope
+/// check of the error oracle's heading rule (see [`HeadingSlopeCheck`]) around `slope_centres`
+/// training positions at radius `r = 0.1`.
+pub fn diagnose_cnn(
+    settings: &CnnSettings,
+    sector_counts: &[usize],
+    slope_centres: usize,
+) -> Result<CnnDiagnosis, SimError> {
+    use sightline_convfeat::{fit_readout, fit_sector_readout, FeatureRows};
+    let scene = Scene::generate(0, &SceneSettings::default())?;
+    let plant = PlantToPose::default();
+    let mpu = plant.metres_per_unit;
+    let seeds = CnnSeeds::derive(0);
+    let data = dense_data(&scene, &plant, settings, &seeds, 1.0, &|| {})?;
+    let mut s0 = settings.clone();
+    s0.sectors.count = 0;
+    let fit = fit_cnn(&data, &s0, &seeds)?;
+    let ex = fit.map.extractor();
+    let m = ex.feature_len();
+    let centre = data.centre;
+    let hold_poses = dense_poses(
+        &scene,
+        &plant,
+        &settings.data,
+        settings.holdout_frames,
+        seeds.holdout,
+    );
+    let hold_poses: Vec<Pose> = hold_poses
+        .iter()
+        .map(|p| {
+            let q = plant.state_position(p);
+            Pose::new(p.x, p.y, loop_phase(q, centre))
+        })
+        .collect();
+    let cam = settings.camera.spec();
+    let hold = render_frames(&scene, &cam, &plant, &hold_poses, 1.0, &|| {})?;
+    let ft = ex.extract_batch(&data.train.images)?;
+    let fv = ex.extract_batch(&data.validation.images)?;
+    let fh = ex.extract_batch(&hold.images)?;
+    let geometry = SectorGeometry {
+        outputs: [0, 1],
+        centre,
+    };
+    let base_sectors = if settings.sectors.count > 0 {
+        settings.sectors.clone()
+    } else {
+        SectorSettings {
+            count: 16,
+            window: 2.0,
+            ..SectorSettings::default()
+        }
+    };
+    let n = data.train.len();
+    let mut plan: Vec<(usize, usize)> = vec![
+        (10, 0),
+        (10, base_sectors.count),
+        (3, 0),
+        (3, base_sectors.count),
+        (1, 0),
+        (1, base_sectors.count),
+    ];
+    for &c in sector_counts {
+        if c != base_sectors.count && c > 0 {
+            plan.push((1, c));
+        }
+    }
+    let mut rows = Vec::new();
+    let mut full_sector_map = None;
+    for (stride, count) in plan {
+        let idx = strided(&data.train, stride);
+        let sub = frames_of(&data.train, &idx);
+        let fx = rows_of(&ft, m, &idx);
+        let t = Instant::now();
+        let lin = fit_readout(
+            &FeatureRows {
+                values: &fx,
+                dim: m,
+            },
+            &sub.labels,
+            &FeatureRows {
+                values: &fv,
+                dim: m,
+            },
+            &data.validation.labels,
+            4,
+            &settings.readout,
+        )?;
+        let mut map = ConvMap::new(
+            ex.clone(),
+            lin.readout,
+            LABELS.iter().map(|s| s.to_string()).collect(),
+        )?;
+        let label = if count == 0 {
+            "linear".to_string()
+        } else {
+            let mut ss = base_sectors.clone();
+            ss.count = count;
+            let (sec, _) = fit_sector_readout(
+                &FeatureRows {
+                    values: &fx,
+                    dim: m,
+                },
+                &sub.labels,
+                &FeatureRows {
+                    values: &fv,
+                    dim: m,
+                },
+                &data.validation.labels,
+                4,
+                geometry,
+                &ss,
+            )?;
+            map = map.with_sectors(sec)?;
+            format!("sectors {count}")
+        };
+        let fit_seconds = t.elapsed().as_secs_f64();
+        let split =
+            |f: &[f32], fr: &PosedFrames| error_split(&map.readout_batch(f), fr, centre, mpu);
+        rows.push(DiagnosisRow {
+            readout: label,
+            training_frames: idx.len(),
+            training: split(&fx, &sub),
+            validation: split(&fv, &data.validation),
+            holdout: split(&fh, &hold),
+            fit_seconds,
+        });
+        if stride == 1 && count == base_sectors.count {
+            full_sector_map = Some(map);
+        }
+        let _ = n;
+    }
+    let mut heading_check = Vec::new();
+    let linear_full = fit.map.clone();
+    for (name, map) in [("linear", Some(linear_full)), ("sectors", full_sector_map)] {
+        if let Some(map) = map {
+            heading_check.push((
+                name.to_string(),
+                heading_slope_check(&scene, &plant, settings, &data, &map, slope_centres, 0.1)?,
+            ));
+        }
+    }
+    Ok(CnnDiagnosis {
+        filters: ex.filters(),
+        pooling: settings.features.pooling,
+        feature_len: m,
+        rows,
+        heading_check,
+        load_average: load_average(),
+    })
+}
+
+/// The check of [`HeadingSlopeCheck`]: `centres` training positions (evenly strided, tangent
+/// heading, as the run's `x_d`), a lattice of spacing `r / 4` (as the run's) over the union of
+/// their balls, each lattice point rendered at the heading of its nearest centre and at its own
+/// tangent heading.
+pub fn heading_slope_check(
+    scene: &Scene,
+    plant: &PlantToPose,
+    settings: &CnnSettings,
+    data: &DenseData,
+    map: &ConvMap,
+    centres: usize,
+    radius: f64,
+) -> Result<HeadingSlopeCheck, SimError> {
+    let centre = data.centre;
+    let mpu = plant.metres_per_unit;
+    let stride = data.train.len().div_ceil(centres.max(1));
+    let xd: Vec<Position> = data
+        .train
+        .states
+        .iter()
+        .step_by(stride)
+        .map(|x| [x[0], x[2]])
+        .collect();
+    let h = radius / 4.0;
+    // The lattice points of the union of the balls (integer coordinates, deduplicated).
+    let mut keys = std::collections::BTreeSet::new();
+    for p in &xd {
+        let (i0, i1) = (
+            ((p[0] - radius) / h).ceil() as i64,
+            ((p[0] + radius) / h).floor() as i64,
+        );
+        let (j0, j1) = (
+            ((p[1] - radius) / h).ceil() as i64,
+            ((p[1] + radius) / h).floor() as i64,
+        );
+        for i in i0..=i1 {
+            for j in j0..=j1 {
+                keys.insert((i, j));
+            }
+        }
+    }
+    let lattice: Vec<Position> = keys
+        .iter()
+        .map(|&(i, j)| [i as f64 * h, j as f64 * h])
+        .collect();
+    let nearest = |p: &Position| -> usize {
+        let mut best = (0, f64::INFINITY);
+        for (k, q) in xd.iter().enumerate() {
+            let d = (p[0] - q[0]).abs().max((p[1] - q[1]).abs());
+            if d < best.1 {
+                best = (k, d);
+            }
+        }
+        best.0
+    };
+    let near: Vec<usize> = lattice.par_iter().map(nearest).collect();
+    let pose = |p: &Position, yaw: f64| Pose::new(p[0] * mpu, p[1] * mpu, yaw);
+    let cam = settings.camera.spec();
+    let centre_poses: Vec<Pose> = xd.iter().map(|p| pose(p, loop_phase(*p, centre))).collect();
+    let a_poses: Vec<Pose> = lattice
+        .iter()
+        .zip(&near)
+        .map(|(p, &k)| pose(p, loop_phase(xd[k], centre)))
+        .collect();
+    let b_poses: Vec<Pose> = lattice
+        .iter()
+        .map(|p| pose(p, loop_phase(*p, centre)))
+        .collect();
+    let max_dh = lattice
+        .iter()
+        .zip(&near)
+        .map(|(p, &k)| {
+            let d = (loop_phase(*p, centre) - loop_phase(xd[k], centre) + std::f64::consts::PI)
+                .rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            d.abs().to_degrees()
+        })
+        .fold(0.0, f64::max);
+    let err = |poses: &[Pose]| -> Result<Vec<[f64; 2]>, SimError> {
+        let fr = render_frames(scene, &cam, plant, poses, 1.0, &|| {})?;
+        let y = map.predict_batch(&fr.images)?;
+        Ok(y.chunks(4)
+            .zip(fr.labels.chunks(4))
+            .map(|(p, l)| [p[0] - l[0], p[1] - l[1]])
+            .collect())
+    };
+    let ed = err(&centre_poses)?;
+    let ea = err(&a_poses)?;
+    let eb = err(&b_poses)?;
+    let mut out = [0.0f64; 2];
+    let mut med = [Vec::new(), Vec::new()];
+    let mut worst: Vec<(f64, f64, f64)> = Vec::new();
+    for (li, p) in lattice.iter().enumerate() {
+        for (k, q) in xd.iter().enumerate() {
+            let d = (p[0] - q[0]).abs().max((p[1] - q[1]).abs());
+            if d > radius || d < 1e-12 {
+                continue;
+            }
+            for (r, e) in [(0usize, &ea), (1, &eb)] {
+                let de = (e[li][0] - ed[k][0]).abs().max((e[li][1] - ed[k][1]).abs());
+                out[r] = out[r].max(de / d);
+                if k == near[li] {
+                    med[r].push(de / d);
+                }
+                if r == 0 {
+                    worst.push((de / d, d, de));
+                }
+            }
+        }
+    }
+    worst.sort_by(|a, b| b.0.total_cmp(&a.0));
+    worst.truncate(5);
+    for v in &mut med {
+        v.sort_by(f64::total_cmp);
+    }
+    Ok(HeadingSlopeCheck {
+        radius,
+        spacing: h,
+        centres: xd.len(),
+        lattice_points: lattice.len(),
+        slope_nearest_heading: out[0],
+        slope_tangent_heading: out[1],
+        max_heading_difference_degrees: max_dh,
+        median_ratio: [quantile(&med[0], 0.5), quantile(&med[1], 0.5)],
+        worst: worst.iter().map(|w| (w.1, w.2)).collect(),
+    })
 }
 
 #[cfg(test)]

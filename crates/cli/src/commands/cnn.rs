@@ -1,7 +1,7 @@
 //! `sightline bench --cnn`: the convolutional perception map's feature rate and fit time, and
 //! (`--cnn-filters K1,K2,..`) its error profile for several filter counts.
 
-use sightline_sim::cnn::{bench_cnn, filter_table, CnnSettings};
+use sightline_sim::cnn::{bench_cnn, diagnose_cnn, filter_table, CnnSettings, ErrorSplit};
 
 use crate::error::CliError;
 use crate::exit;
@@ -155,5 +155,90 @@ pub fn filters(
         }
         println!("{line}");
     }
+    Ok(exit::OK)
+}
+
+/// `bench --cnn --cnn-diagnose [S1,S2,..]`: the diagnosis of the map's error
+/// ([`sightline_sim::cnn::diagnose_cnn`]; extra sector counts from the list, may be empty).
+pub fn diagnose(
+    list: &str,
+    quick: bool,
+    file: Option<&std::path::Path>,
+    json: bool,
+) -> Result<i32, CliError> {
+    let counts: Vec<usize> = if list.trim().is_empty() {
+        Vec::new()
+    } else {
+        list.split(',')
+            .map(|t| t.trim().parse::<usize>())
+            .collect::<Result<_, _>>()
+            .map_err(|e| {
+                CliError::Usage(format!(
+                    "--cnn-diagnose {list:?}: {e}; give a comma-separated list of sector counts \
+                     such as 8,32"
+                ))
+            })?
+    };
+    if counts.iter().any(|&c| !(2..=4096).contains(&c)) {
+        return Err(CliError::Usage(format!(
+            "--cnn-diagnose {list:?}: every sector count must be in 2..=4096"
+        )));
+    }
+    let settings = settings(quick, file)?;
+    let d = diagnose_cnn(&settings, &counts, 1000)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&d).expect("json"));
+        return Ok(exit::OK);
+    }
+    println!(
+        "K = {}, pooling {}x{} ({} features); errors in metres (along / across the loop: RMS; \
+         ||.||_inf: median / q90 / max), heading RMS in degrees",
+        d.filters, d.pooling[0], d.pooling[1], d.feature_len
+    );
+    println!("| readout | frames | set | along RMS | cross RMS | along med | cross med | inf med / q90 / max | heading | by arc (inf median) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    let line = |r: &str, n: usize, set: &str, e: &ErrorSplit| {
+        println!(
+            "| {r} | {n} | {set} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} / {:.2} / {:.2} | {:.2} | {} |",
+            e.along_rms_m,
+            e.cross_rms_m,
+            e.along_median_m,
+            e.cross_median_m,
+            e.inf_m[0],
+            e.inf_m[1],
+            e.inf_m[2],
+            e.heading_rms_degrees,
+            e.inf_median_by_arc_m
+                .iter()
+                .map(|v| format!("{v:.2}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        )
+    };
+    for r in &d.rows {
+        line(&r.readout, r.training_frames, "train", &r.training);
+        line(&r.readout, r.training_frames, "valid", &r.validation);
+        line(&r.readout, r.training_frames, "hold-out", &r.holdout);
+    }
+    for (name, h) in &d.heading_check {
+        println!(
+            "slope check ({name}): r = {}, lattice {} points around {} centres: S_hat {:.1} with \
+             the nearest centre's heading, {:.1} with the tangent heading (largest heading \
+             difference {:.3} deg; median ratio {:.2} / {:.2}); worst (distance, |de|): {:?}",
+            h.radius,
+            h.lattice_points,
+            h.centres,
+            h.slope_nearest_heading,
+            h.slope_tangent_heading,
+            h.max_heading_difference_degrees,
+            h.median_ratio[0],
+            h.median_ratio[1],
+            h.worst
+        );
+    }
+    println!(
+        "load average {}",
+        d.load_average.as_deref().unwrap_or("unknown")
+    );
     Ok(exit::OK)
 }
