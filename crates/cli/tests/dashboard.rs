@@ -243,10 +243,14 @@ fn tiny_cnn_run_writes_the_map_and_its_training_frames() {
     let d = &res["data"]["details"];
     assert_eq!(d["filters"], 8);
     assert_eq!(d["feature_len"], 8 * 4 * 4);
+    // The default piecewise readout (32 sectors) and the paper's single linear map beside it.
+    assert_eq!(d["sectors"], 32);
+    assert!(d["linear_validation"]["position_rms"].as_f64().unwrap() > 0.0);
+    assert_eq!(d["holdout_split"]["frames"], 40);
     assert_eq!(res["data"]["camera"]["width"], 24);
     assert_eq!(res["data"]["training_samples"], 300);
     let map = std::fs::read_to_string(out.join("cnn_map.json")).unwrap();
-    assert!(map.contains("sightline-convfeat-map"));
+    assert!(map.contains("sightline-convfeat-map") && map.contains("\"sectors\""));
     let man = std::fs::read_to_string(out.join("manifest.json")).unwrap();
     assert!(man.contains("cnn_map.json") && man.contains("training_frames.npz"));
     // The npz: images (300, 18, 24) uint8, read with the vision crate's reader.
@@ -263,6 +267,7 @@ fn bad_cnn_values_exit_2_naming_the_field() {
         ("[map.cnn.data]\nband = -1.0\n", "map.cnn.data.band"),
         ("[map.cnn.camera]\nwidth = 4\n", "map.cnn.camera.width"),
         ("[map.cnn.features]\nfilters = 0\n", "features.filters"),
+        ("[map.cnn.sectors]\ncount = 1\n", "sectors.count"),
     ] {
         let cfg = tmp.path().join("bad.toml");
         std::fs::write(&cfg, text).unwrap();

@@ -200,7 +200,7 @@ impl ConvMap {
         MapWorkspace {
             scratch: self.extractor.scratch(),
             features: vec![0.0; self.extractor.feature_len()],
-            tmp: vec![0.0; 2 * self.output_dim()],
+            tmp: vec![0.0; 3 * self.output_dim()],
         }
     }
 
@@ -217,7 +217,7 @@ impl ConvMap {
         }
         self.extractor
             .extract(image, &mut ws.scratch, &mut ws.features)?;
-        ws.tmp.resize(2 * self.output_dim(), 0.0);
+        ws.tmp.resize(3 * self.output_dim(), 0.0);
         self.apply_readout(&ws.features, out, &mut ws.tmp);
         Ok(())
     }
@@ -237,7 +237,7 @@ impl ConvMap {
         out.par_chunks_mut(q)
             .zip(features.par_chunks(m))
             .for_each_init(
-                || vec![0.0; 2 * q],
+                || vec![0.0; 3 * q],
                 |tmp, (o, f)| self.apply_readout(f, o, tmp),
             );
         out

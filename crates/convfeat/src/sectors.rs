@@ -19,7 +19,10 @@
 //! y^{k+1} = (1 - t) (b_j + A_j f) + t (b_{j+1} + A_{j+1} f)      (indices mod S),
 //! ```
 //!
-//! repeated `refinements` times (the gate is re-evaluated at the refined estimate). The blend
+//! repeated `refinements` times (the gate is re-evaluated at the refined estimate). If the
+//! refined position is more than `trust` sector widths from the gate's, the map answers the
+//! gate's estimate instead (far from the training data a local readout can extrapolate wildly,
+//! tens of metres; the global one degrades more gently). The blend
 //! makes the output a continuous function of the features wherever the gate is; the true pose
 //! is never used at inference. Both sectors of a blend were trained on the frame's true `u` as
 //! long as the gate is off by at most `window - 1` sector widths.
@@ -41,6 +44,9 @@ pub struct SectorSettings {
     pub window: f64,
     /// Gate refinements at inference \[2\].
     pub refinements: usize,
+    /// How far (sector widths) the refined phase may move from the gate's before the refinement
+    /// is distrusted and the gate's estimate answered \[1\].
+    pub trust: f64,
     /// The `lambda` grid of the sectors' ridge fits \[`1e-4 .. 1e0`, one per decade\].
     pub lambdas: Vec<f64>,
 }
@@ -51,6 +57,7 @@ impl Default for SectorSettings {
             count: 0,
             window: 1.5,
             refinements: 2,
+            trust: 1.0,
             lambdas: (0..5).map(|k| 10f64.powi(k - 4)).collect(),
         }
     }
@@ -71,6 +78,13 @@ impl SectorSettings {
                 what: "sectors.window",
                 value: self.window.to_string(),
                 expected: "a number in [0.5, 64] (sector widths)".into(),
+            });
+        }
+        if !(self.trust.is_finite() && self.trust >= 0.0) {
+            return Err(ConvFeatError::OutOfRange {
+                what: "sectors.trust",
+                value: self.trust.to_string(),
+                expected: "a finite number >= 0 (sector widths)".into(),
             });
         }
         if !(1..=16).contains(&self.refinements) {
@@ -136,6 +150,8 @@ pub struct SectorData {
     pub window: f64,
     /// Gate refinements.
     pub refinements: usize,
+    /// Largest move of the refined phase from the gate's that is trusted (sector widths).
+    pub trust: f64,
     /// One readout per sector, sector `j` centred at `u = j / S`.
     pub sectors: Vec<LinearReadout>,
 }
@@ -165,6 +181,7 @@ impl TryFrom<SectorData> for SectorReadout {
             });
         }
         check_finite_f64("sector centre", &d.geometry.centre)?;
+        check_finite_f64("sector trust", &[d.trust])?;
         if !(1..=16).contains(&d.refinements) {
             return Err(ConvFeatError::OutOfRange {
                 what: "sector refinements",
@@ -218,13 +235,23 @@ impl SectorReadout {
     }
 
     /// Refines the gate estimate `y` (the global readout's output, `q` entries) in place;
-    /// `tmp` holds `2 q` entries.
+    /// `tmp` holds `3 q` entries. When the refined position's turn fraction is more than
+    /// `trust` sector widths from the gate's, the refinement is not trusted and `y` is left as
+    /// the gate's (module docs).
     pub fn refine(&self, features: &[f32], y: &mut [f64], tmp: &mut [f64]) {
         let q = self.output_dim();
-        let (cur, other) = tmp.split_at_mut(q);
+        let (cur, rest) = tmp.split_at_mut(q);
+        let (other, gate) = rest.split_at_mut(q);
+        gate[..q].copy_from_slice(y);
+        let u0 = self.data.geometry.turn_fraction(y);
         for _ in 0..self.data.refinements {
             self.blend(features, y, cur, &mut other[..q]);
             y.copy_from_slice(cur);
+        }
+        let moved =
+            circular_distance(self.data.geometry.turn_fraction(y), u0) * self.count() as f64;
+        if !(moved <= self.data.trust) {
+            y.copy_from_slice(&gate[..q]);
         }
     }
 }
@@ -336,6 +363,7 @@ pub fn fit_sector_readout(
         geometry,
         window: settings.window,
         refinements: settings.refinements,
+        trust: settings.trust,
         sectors,
     })?;
     Ok((readout, report))
@@ -363,6 +391,31 @@ mod tests {
     /// `cos(theta), sin(theta), z`: no single linear map fits it, locally it is nearly linear in
     /// `z`), the angle readable from the features: the piecewise readout fits it, the global one
     /// cannot.
+    /// Four sectors that all answer the constant `point`, from JSON (independent of the fit).
+    fn constant_sectors(point: [f64; 2]) -> SectorReadout {
+        let one = format!(
+            r#"{{"input_dim":1,"output_dim":2,"weights":[0,0],"intercept":[{},{}],"lambdas":[1,1]}}"#,
+            point[0], point[1]
+        );
+        let json = format!(
+            r#"{{"geometry":{{"outputs":[0,1],"centre":[0,0]}},"window":2.0,"refinements":2,"trust":1.0,"sectors":[{one},{one},{one},{one}]}}"#
+        );
+        serde_json::from_str(&json).unwrap()
+    }
+
+    #[test]
+    fn a_refinement_that_leaves_the_gates_window_is_not_trusted() {
+        let mut tmp = vec![0.0; 6];
+        // Gate at u = 0; the sectors say u = 0.25 (one sector width of 4: within window - 1).
+        let mut y = vec![1.0, 0.0];
+        constant_sectors([0.0, 1.0]).refine(&[0.0], &mut y, &mut tmp);
+        assert_eq!(y, vec![0.0, 1.0]);
+        // The sectors say u = 0.5 (two widths away): the gate's estimate stands.
+        let mut y = vec![1.0, 0.0];
+        constant_sectors([-1.0, 0.0]).refine(&[0.0], &mut y, &mut tmp);
+        assert_eq!(y, vec![1.0, 0.0]);
+    }
+
     fn rows(v: &[f32]) -> FeatureRows<'_> {
         FeatureRows { values: v, dim: 3 }
     }
@@ -408,7 +461,7 @@ mod tests {
         }
         assert!(rep.max_solve_residual < 1e-8);
         let (mut se_g, mut se_s, mut se_pos) = (0.0f64, 0.0f64, 0.0f64);
-        let (mut y, mut tmp) = (vec![0.0; 3], vec![0.0; 6]);
+        let (mut y, mut tmp) = (vec![0.0; 3], vec![0.0; 9]);
         for (f, t) in xv.chunks(3).zip(yv.chunks(3)) {
             global.readout.apply(f, &mut y);
             se_g += (y[2] - t[2]).powi(2);

@@ -177,7 +177,10 @@ pub struct CnnSettings {
     /// Ridge readout (the `lambda` grid).
     pub readout: ReadoutSettings,
     /// The piecewise-linear readout over sectors of the loop (`sightline_convfeat::sectors`;
-    /// beyond the paper: `count = 0` is the paper's single linear map).
+    /// beyond the paper, `count = 0` is the paper's single linear map) \[32 sectors of 7.9 m,
+    /// each fitted on the frames within 1.5 sector widths of its centre; the gate is the global
+    /// linear readout, refined twice; a refinement that moves more than 3 sector widths from
+    /// the gate is distrusted\].
     pub sectors: SectorSettings,
     /// Write the training frames as `training_frames.npz` (uint8 images, about 3 KB per frame
     /// at 64 x 48) \[true\].
@@ -198,8 +201,8 @@ impl Default for CnnSettings {
             },
             readout: ReadoutSettings::default(),
             sectors: SectorSettings {
-                count: 16,
-                window: 2.0,
+                count: 32,
+                trust: 3.0,
                 ..SectorSettings::default()
             },
             save_training_data: true,
@@ -1025,7 +1028,7 @@ fn frames_of(frames: &PosedFrames, rows: &[usize]) -> PosedFrames {
 }
 
 /// `sightline bench --cnn --cnn-diagnose`: one set of dense frames and one dictionary; the
-/// linear readout and the piecewise readout (`settings.sectors`, `count` 16 when off) fitted on
+/// linear readout and the piecewise readout (`settings.sectors`, the default's when off) fitted on
 /// 1/10, 1/3 and all of the training frames, the sector counts of `sector_counts` on all of
 /// them; each evaluated on its training frames, the validation frames and `holdout` positions
 /// at the tangent heading, with the error split along and across the loop. Then the slope
@@ -1074,13 +1077,8 @@ pub fn diagnose_cnn(
     let base_sectors = if settings.sectors.count > 0 {
         settings.sectors.clone()
     } else {
-        SectorSettings {
-            count: 16,
-            window: 2.0,
-            ..SectorSettings::default()
-        }
+        CnnSettings::default().sectors
     };
-    let n = data.train.len();
     let mut plan: Vec<(usize, usize)> = vec![
         (10, 0),
         (10, base_sectors.count),
@@ -1157,7 +1155,6 @@ pub fn diagnose_cnn(
         if stride == 1 && count == base_sectors.count {
             full_sector_map = Some(map);
         }
-        let _ = n;
     }
     let mut heading_check = Vec::new();
     let linear_full = fit.map.clone();
@@ -1397,6 +1394,43 @@ mod tests {
         std::fs::write(&path, b"not a zip").unwrap();
         let e = PosedFrames::load_npz(&path).unwrap_err().to_string();
         assert!(e.contains("images (N,H,W) uint8"), "{e}");
+    }
+
+    /// A known offset along and across the loop is recovered by the split (the tangent and the
+    /// normal written independently here from the loop's parametrisation).
+    #[test]
+    fn error_split_separates_along_and_across_the_loop() {
+        let centre = [0.0, 1.0];
+        let n = 16;
+        let mut labels = Vec::new();
+        let mut pred = Vec::new();
+        for i in 0..n {
+            let phi = std::f64::consts::TAU * (i as f64 + 0.5) / n as f64;
+            // The loop centre + (sin phi, -cos phi); d/dphi = (cos phi, sin phi).
+            let p = [centre[0] + phi.sin(), centre[1] - phi.cos()];
+            labels.extend_from_slice(&[p[0], p[1], phi.cos(), phi.sin()]);
+            let (a, c) = (0.01, -0.002);
+            let q = [
+                p[0] + a * phi.cos() + c * phi.sin(),
+                p[1] + a * phi.sin() - c * phi.cos(),
+            ];
+            let h = phi + 0.01;
+            pred.extend_from_slice(&[q[0], q[1], h.cos(), h.sin()]);
+        }
+        let frames = PosedFrames {
+            height: 0,
+            width: 0,
+            states: vec![[0.0; 4]; n],
+            labels,
+            images: Vec::new(),
+        };
+        let e = error_split(&pred, &frames, centre, 40.0);
+        assert!((e.along_rms_m - 0.4).abs() < 1e-9, "{e:?}");
+        assert!((e.cross_rms_m - 0.08).abs() < 1e-9, "{e:?}");
+        assert!((e.heading_rms_degrees - 0.01f64.to_degrees()).abs() < 1e-6);
+        assert_eq!(e.inf_median_by_arc_m.len(), 8);
+        // Two frames per eighth of the loop.
+        assert!(e.inf_median_by_arc_m.iter().all(|v| v.is_finite()));
     }
 
     #[test]

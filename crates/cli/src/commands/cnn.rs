@@ -216,9 +216,10 @@ pub fn diagnose(
         )
     };
     for r in &d.rows {
-        line(&r.readout, r.training_frames, "train", &r.training);
-        line(&r.readout, r.training_frames, "valid", &r.validation);
-        line(&r.readout, r.training_frames, "hold-out", &r.holdout);
+        let name = format!("{} (fit {:.1} s)", r.readout, r.fit_seconds);
+        line(&name, r.training_frames, "train", &r.training);
+        line(&name, r.training_frames, "valid", &r.validation);
+        line(&name, r.training_frames, "hold-out", &r.holdout);
     }
     for (name, h) in &d.heading_check {
         println!(

@@ -32,8 +32,8 @@ use sightline_scene::{CameraSpec, Frame};
 
 use super::{DashboardConfig, DashboardContext, DashboardMap, MapBuild, SceneCamera};
 use crate::cnn::{
-    accuracy, dense_data, dense_poses, fit_cnn, tangent_state, CnnSeeds, CnnSettings,
-    FrameAccuracy, PosedFrames,
+    accuracy, dense_data, dense_poses, error_split, fit_cnn, render_frames, tangent_state,
+    CnnSeeds, CnnSettings, ErrorSplit, FrameAccuracy, PosedFrames,
 };
 use crate::error::SimError;
 use crate::pipeline::{measure_errors, FailureCounts, Measurement, PerceptionMap, Trained};
@@ -135,6 +135,17 @@ pub struct CnnSummary {
     pub training: FrameAccuracy,
     /// Validation frames (spread headings; `lambda` was chosen on them).
     pub validation: FrameAccuracy,
+    /// Sectors of the piecewise-linear readout (`map.cnn.sectors.count`; 0: the paper's single
+    /// linear map).
+    pub sectors: usize,
+    /// The global linear readout alone (the paper's map, and the sectors' gate) on the
+    /// validation frames.
+    pub linear_validation: FrameAccuracy,
+    /// The deployed map's error on the hold-out positions split along / across the loop and by
+    /// arc (metres).
+    pub holdout_split: ErrorSplit,
+    /// The same for the global linear readout alone.
+    pub linear_holdout_split: ErrorSplit,
     /// Hold-out positions at the tangent heading, in metres: median, 90 % quantile and largest
     /// `||p_hat - p||_inf`.
     pub holdout_error_metres: [f64; 3],
@@ -196,6 +207,8 @@ impl DashboardMap for CnnMap {
         let map = CnnMap::new(fit.map.clone(), s.camera.width, s.camera.height)?;
         let training = accuracy(&fit.map, &data.train)?;
         let validation = accuracy(&fit.map, &data.validation)?;
+        let linear = fit.map.without_sectors();
+        let linear_validation = accuracy(&linear, &data.validation)?;
 
         // The error model's data: training and hold-out positions at the tangent heading.
         let centre = ctx.camera.reference.centre;
@@ -232,6 +245,30 @@ impl DashboardMap for CnnMap {
             ctx.seeds.pixel_noise,
             &mut failures,
         )?;
+        // The hold-out frames again, for the split along / across the loop of both readouts
+        // (the same poses as `measure_errors` renders: the tangent heading).
+        let hold_tangent: Vec<sightline_scene::Pose> = hold_states
+            .iter()
+            .map(|x| {
+                let m = plant.metres_per_unit;
+                sightline_scene::Pose::new(x[0] * m, x[2] * m, x[3].atan2(x[1]))
+            })
+            .collect();
+        let hold_frames =
+            render_frames(scene, &s.camera.spec(), plant, &hold_tangent, speed, &|| {})?;
+        let m = plant.metres_per_unit;
+        let holdout_split = error_split(
+            &fit.map.predict_batch(&hold_frames.images)?,
+            &hold_frames,
+            data.centre,
+            m,
+        );
+        let linear_holdout_split = error_split(
+            &linear.predict_batch(&hold_frames.images)?,
+            &hold_frames,
+            data.centre,
+            m,
+        );
         bar.finish();
         if ts.is_empty() || hs.is_empty() {
             return Err(SimError::Stage {
@@ -253,6 +290,10 @@ impl DashboardMap for CnnMap {
             lambdas: fit.map.readout().lambdas().to_vec(),
             training,
             validation,
+            sectors: fit.map.sectors().map_or(0, |r| r.count()),
+            linear_validation,
+            holdout_split,
+            linear_holdout_split,
             holdout_error_metres: quantiles_metres(&he, plant.metres_per_unit),
             render_seconds: data.render_seconds,
             fit_times: fit.times,
