@@ -20,7 +20,8 @@
 //! ```
 //!
 //! repeated `refinements` times (the gate is re-evaluated at the refined estimate). If the
-//! refined position is more than `trust` sector widths from the gate's, the map answers the
+//! refined position is more than `trust` sector widths (`2 pi |y^0 - c| / S`, Euclidean: along
+//! or across the loop) from the gate's, the map answers the
 //! gate's estimate instead (far from the training data a local readout can extrapolate wildly,
 //! tens of metres; the global one degrades more gently). The blend
 //! makes the output a continuous function of the features wherever the gate is; the true pose
@@ -44,8 +45,8 @@ pub struct SectorSettings {
     pub window: f64,
     /// Gate refinements at inference \[2\].
     pub refinements: usize,
-    /// How far (sector widths) the refined phase may move from the gate's before the refinement
-    /// is distrusted and the gate's estimate answered \[1\].
+    /// How far (sector widths at the gate's radius) the refined position may move from the
+    /// gate's before the refinement is distrusted and the gate's estimate answered \[1\].
     pub trust: f64,
     /// The `lambda` grid of the sectors' ridge fits \[`1e-4 .. 1e0`, one per decade\].
     pub lambdas: Vec<f64>,
@@ -235,21 +236,25 @@ impl SectorReadout {
     }
 
     /// Refines the gate estimate `y` (the global readout's output, `q` entries) in place;
-    /// `tmp` holds `3 q` entries. When the refined position's turn fraction is more than
-    /// `trust` sector widths from the gate's, the refinement is not trusted and `y` is left as
-    /// the gate's (module docs).
+    /// `tmp` holds `3 q` entries. When the refined position is more than `trust` sector widths
+    /// from the gate's, the refinement is not trusted and `y` is left as the gate's (module
+    /// docs).
     pub fn refine(&self, features: &[f32], y: &mut [f64], tmp: &mut [f64]) {
         let q = self.output_dim();
         let (cur, rest) = tmp.split_at_mut(q);
         let (other, gate) = rest.split_at_mut(q);
         gate[..q].copy_from_slice(y);
-        let u0 = self.data.geometry.turn_fraction(y);
         for _ in 0..self.data.refinements {
             self.blend(features, y, cur, &mut other[..q]);
             y.copy_from_slice(cur);
         }
-        let moved =
-            circular_distance(self.data.geometry.turn_fraction(y), u0) * self.count() as f64;
+        // How far the refinement moved the position, in sector widths at the gate's radius
+        // (`2 pi rho / S`), along the loop or across it.
+        let [a, b] = self.data.geometry.outputs;
+        let c = self.data.geometry.centre;
+        let rho = (gate[a] - c[0]).hypot(gate[b] - c[1]);
+        let width = std::f64::consts::TAU * rho / self.count() as f64;
+        let moved = (y[a] - gate[a]).hypot(y[b] - gate[b]) / width;
         if !(moved <= self.data.trust) {
             y.copy_from_slice(&gate[..q]);
         }
@@ -387,10 +392,6 @@ mod tests {
         assert!((circular_distance(0.3, 0.1) - 0.2).abs() < 1e-12);
     }
 
-    /// A target whose gain changes around the circle (`z cos(theta)` from the features
-    /// `cos(theta), sin(theta), z`: no single linear map fits it, locally it is nearly linear in
-    /// `z`), the angle readable from the features: the piecewise readout fits it, the global one
-    /// cannot.
     /// Four sectors that all answer the constant `point`, from JSON (independent of the fit).
     fn constant_sectors(point: [f64; 2]) -> SectorReadout {
         let one = format!(
@@ -406,20 +407,27 @@ mod tests {
     #[test]
     fn a_refinement_that_leaves_the_gates_window_is_not_trusted() {
         let mut tmp = vec![0.0; 6];
-        // Gate at u = 0; the sectors say u = 0.25 (one sector width of 4: within window - 1).
+        // Gate (1, 0) on the unit circle, sector width 2 pi / 4 = 1.571. The sectors say
+        // (0, 1): moved sqrt(2) = 0.90 widths, within trust = 1.
         let mut y = vec![1.0, 0.0];
         constant_sectors([0.0, 1.0]).refine(&[0.0], &mut y, &mut tmp);
         assert_eq!(y, vec![0.0, 1.0]);
-        // The sectors say u = 0.5 (two widths away): the gate's estimate stands.
-        let mut y = vec![1.0, 0.0];
-        constant_sectors([-1.0, 0.0]).refine(&[0.0], &mut y, &mut tmp);
-        assert_eq!(y, vec![1.0, 0.0]);
+        // (-1, 0) along the loop or (3, 0) across it: moved 2 = 1.27 widths; the gate stands.
+        for far in [[-1.0, 0.0], [3.0, 0.0]] {
+            let mut y = vec![1.0, 0.0];
+            constant_sectors(far).refine(&[0.0], &mut y, &mut tmp);
+            assert_eq!(y, vec![1.0, 0.0]);
+        }
     }
 
     fn rows(v: &[f32]) -> FeatureRows<'_> {
         FeatureRows { values: v, dim: 3 }
     }
 
+    /// A target whose gain changes around the circle (`z cos(theta)` from the features
+    /// `cos(theta), sin(theta), z`: no single linear map fits it, locally it is nearly linear in
+    /// `z`), the angle readable from the features: the piecewise readout fits it, the global one
+    /// cannot.
     #[test]
     fn piecewise_readout_fits_what_one_linear_map_cannot() {
         let make = |n: usize, off: f64| {
