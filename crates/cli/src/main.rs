@@ -2,7 +2,7 @@
 
 use clap::{Parser, Subcommand};
 use sightline::commands::{
-    audit, bench, certify, export, necessity, reduce, render, robust, serve, synth,
+    audit, bench, certify, design, export, necessity, reduce, render, robust, serve, synth,
 };
 use sightline::config::Config;
 use sightline::{exit, presets, CliError};
@@ -210,6 +210,49 @@ enum Command {
         /// (dense A, B, C, D, dt and the FIR taps for numpy / python-control); both atomically.
         #[arg(long)]
         save: Option<PathBuf>,
+    },
+    /// Your plant and perception data in, a certified robust controller out: the error model
+    /// (R0, S per candidate radius, the radius rule), the robust synthesis, the certificate, the
+    /// error profile, summary and manifest in DIR (complete or absent).
+    Design {
+        /// The plant: the [system] and [cost] tables of `synth` (and [synthesis], [solver],
+        /// [design] where given).
+        #[arg(long)]
+        system: PathBuf,
+        /// Training data (.npz): `states` (N x n) and `measurements` (N x p, the perception
+        /// output at those states).
+        #[arg(long)]
+        data: PathBuf,
+        /// Slope samples (.npz): `centers` (index of the training point each sample was drawn
+        /// around), `states`, `measurements`. Without it: pairs of training points within r.
+        #[arg(long)]
+        samples: Option<PathBuf>,
+        /// The reference the controller will track (CSV: one row per step, one column per
+        /// tracked state; optional header row).
+        #[arg(long, conflicts_with_all = ["delta_ref", "r_ref"])]
+        reference: Option<PathBuf>,
+        /// Largest waypoint step Delta_ref (instead of --reference; with --r-ref).
+        #[arg(long, allow_negative_numbers = true, requires = "r_ref")]
+        delta_ref: Option<f64>,
+        /// Distance r_ref of the reference from the training data (with --delta-ref).
+        #[arg(long, allow_negative_numbers = true, requires = "delta_ref")]
+        r_ref: Option<f64>,
+        /// Radius r of the error model, or `auto` (default): the candidate with the smallest
+        /// gamma_min.
+        #[arg(long, allow_hyphen_values = true)]
+        radius: Option<String>,
+        /// `l1` (robust L1) or `lqg` (robust LQG, squared H2); default: [synthesis] objective.
+        #[arg(long)]
+        objective: Option<String>,
+        /// FIR horizon T (default: [synthesis] horizon, 200).
+        #[arg(long)]
+        horizon: Option<usize>,
+        /// Output directory (written as a temporary sibling, then renamed into place).
+        #[arg(long)]
+        out: PathBuf,
+        /// Replace an existing output directory.
+        #[arg(long)]
+        force: bool,
     },
     /// Certify a saved controller against a perception-error model (Theorem 4.1).
     Certify {
@@ -706,6 +749,45 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             let code = synth::status_exit_code(s.status);
             save_if_ok(save, code, &cfg, s.response.as_ref(), value, json)?;
             Ok(code)
+        }
+        Command::Design {
+            system,
+            data,
+            samples,
+            reference,
+            delta_ref,
+            r_ref,
+            radius,
+            objective,
+            horizon,
+            out,
+            force,
+        } => {
+            let o = design::run(&design::DesignArgs {
+                system,
+                data,
+                samples,
+                reference,
+                delta_ref,
+                r_ref,
+                radius,
+                objective,
+                horizon,
+                out: out.clone(),
+                force,
+                command_line: std::env::args().collect(),
+            })?;
+            print!("{}", design::summary_text(&o.summary, &o.error_model));
+            println!(
+                "results written to {} (error_model.json, {}summary.md, summary.json, error_profile.png, manifest.json)",
+                out.display(),
+                if o.summary.certificate.is_some() {
+                    "controller.json, controller.npz, certificate.json, "
+                } else {
+                    ""
+                }
+            );
+            Ok(o.code)
         }
         Command::Certify {
             controller,

@@ -28,6 +28,9 @@
 //!
 //! 5. **Robust synthesis** ([`synthesis`], Section 4.3): the waypoint program with its search
 //!    over `gamma`, and the nominal comparison controllers.
+//!    [`fit`] fits the model from plain data (the radius rule, slopes from measured samples, the
+//!    waypoint task); [`limits`] says how far an infeasible program is from feasibility (the
+//!    largest slope and reference distance it admits).
 //! 6. **Audit** ([`mod@audit`]): an adversarial search for disturbance and error sequences inside
 //!    the theorem's assumptions that tries to break a certificate.
 //! 7. **Necessity** ([`necessity`], Section 4.4): the double-integrator example where the
@@ -41,7 +44,9 @@ pub mod audit;
 pub mod certificate;
 pub mod dataset;
 pub mod error;
+pub mod fit;
 pub mod index;
+pub mod limits;
 pub mod necessity;
 pub mod norm;
 pub mod safe_set;
@@ -59,7 +64,8 @@ pub use index::{Neighbour, PointIndex};
 pub use norm::Norm;
 pub use safe_set::{bin_profile, ProfileBin, ProfilePoint, SafeSet};
 pub use slope::{
-    estimate_slope, estimate_slope_from_samples, grid_points_per_ball, margin_corrected_slope,
+    estimate_slope, estimate_slope_from_samples, grid_points_per_ball, lattice_points_in_ball,
+    margin_corrected_slope,
     ErrorOracle, GenerativeModel, LocalSamples, PerceptionError, PerceptionMap, SamplingScheme,
     SchemeRecord, SlopeEstimate,
 };

@@ -600,6 +600,18 @@ fn lattice_range(c: f64, r: f64, h: f64) -> (i64, i64) {
     (lo, hi)
 }
 
+/// The points of the shared lattice `spacing * Z^n` inside the inf-norm ball `B_r(c)`, in the
+/// order [`SamplingScheme::Lattice`] visits them: the samples that scheme uses for the ball of
+/// `c` (for writing them out, e.g. as measured samples of `sightline design`).
+pub fn lattice_points_in_ball(c: &[f64], r: f64, spacing: f64) -> Vec<Vec<f64>> {
+    let ranges: Vec<(i64, i64)> = c.iter().map(|&cj| lattice_range(cj, r, spacing)).collect();
+    let mut out = Vec::new();
+    for_each_index(&ranges, |k| {
+        out.push(k.iter().map(|&kj| kj as f64 * spacing).collect());
+    });
+    out
+}
+
 /// Calls `f` with every lattice multi-index of the box `ranges` (odometer order).
 fn for_each_index(ranges: &[(i64, i64)], mut f: impl FnMut(&[i64])) {
     if ranges.iter().any(|&(lo, hi)| hi < lo) {

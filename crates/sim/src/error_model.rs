@@ -36,6 +36,7 @@ use sightline_lti::{double_integrator, tracking_error_form, InputScaling, Mat};
 use sightline_robust::synthesis::{
     ErrorModel, RobustObjective, RobustProblem, SearchSettings, WaypointTask,
 };
+use sightline_robust::fit::{fit_radius, FittedRadius, RadiusRule};
 use sightline_robust::{
     bin_profile, estimate_slope, margin_corrected_slope, Certificate, ErrorDataset, ErrorOracle,
     Norm, ProfileBin, ProfilePoint, SafeSet, SamplingScheme, SchemeRecord, SlopeEstimate,
@@ -46,36 +47,7 @@ use crate::config::{DesignSettings, ErrorModelSettings, RolloutSettings};
 use crate::error::SimError;
 use crate::pipeline::{Position, Reference};
 
-/// The waypoint task of Prop. 4.3 with its ingredients.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct TaskBounds {
-    /// `max_k ||c_{k+1} - c_k||_inf` of the nominal circle.
-    pub nominal_step: f64,
-    /// `max_k dist(c_k)`: distance of the nominal circle from the training positions.
-    pub nominal_distance: f64,
-    /// `dist(c_0)`.
-    pub start_distance: f64,
-    /// `Delta_ref` used.
-    pub delta_ref: f64,
-    /// `r_ref` used.
-    pub r_ref: f64,
-}
-
-/// One candidate of the radius rule.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RadiusCandidate {
-    /// `r`.
-    pub radius: f64,
-    /// The slope used at `r`: `S_hat(r)`, or the margin-corrected bound when `lipschitz` is set.
-    pub slope: f64,
-    /// `S_hat(r)`, the estimate from the samples.
-    #[serde(default)]
-    pub slope_estimated: f64,
-    /// `gamma_min(r)` (`None`: the robust program is infeasible at this radius).
-    pub gamma_min: Option<f64>,
-    /// Status of the `gamma_min` solve.
-    pub status: SynthesisStatus,
-}
+pub use sightline_robust::fit::{RadiusCandidate, TaskBounds};
 
 /// Result of stage 2.
 #[derive(Debug, Clone)]
@@ -294,26 +266,17 @@ pub fn gamma_min(problem: &RobustProblem) -> Result<(SynthesisStatus, Option<f64
     Ok((sol.status, v))
 }
 
-fn inf_dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    (a[0] - b[0]).abs().max((a[1] - b[1]).abs())
-}
-
 /// `(Delta_ref, r_ref)` of the rollout reference (module docs).
 pub fn task_bounds(
     circle: &dyn Reference,
     ro: &RolloutSettings,
     training: &ErrorDataset,
 ) -> Result<TaskBounds, SimError> {
-    // The reference is periodic: one period (or the rollout length if shorter) covers every step.
+    // The reference is periodic: one period (or the rollout length if shorter) covers every step:
+    // steps c_{k+1} - c_k and distances of c_k for k = 0..=kmax.
     let kmax = ro.steps.min(circle.period());
-    let mut nominal_step = 0.0f64;
-    let mut nominal_distance = 0.0f64;
-    for k in 0..=kmax {
-        let c = circle.at(k);
-        nominal_step = nominal_step.max(inf_dist(circle.at(k + 1), c));
-        nominal_distance = nominal_distance.max(training.nearest(&c)?.distance);
-    }
-    let start_distance = training.nearest(&circle.at(0))?.distance;
+    let waypoints: Vec<Vec<f64>> = (0..=kmax + 1).map(|k| circle.at(k).to_vec()).collect();
+    let nominal = sightline_robust::fit::reference_task(&waypoints, training, kmax + 1)?;
     // Gaussian initial states (clipped to +-c per entry): the initial position lies in the box
     // [-c, c]^2, so `||r_0 - C xi_0||_inf <= max_i |r_0,i| + c`. Their random initial velocities are outside Prop. 4.3's
     // task (which starts at rest); the certificate check still counts violations.
@@ -327,16 +290,12 @@ pub fn task_bounds(
     } else {
         ro.initial_position_perturbation
     };
-    let delta_ref = (nominal_step + 2.0 * ro.reference_noise).max(a0);
-    let r_ref = (nominal_distance + ro.reference_offset + ro.reference_noise)
-        .max(start_distance + ro.reference_offset + a0);
-    Ok(TaskBounds {
-        nominal_step,
-        nominal_distance,
-        start_distance,
-        delta_ref,
-        r_ref,
-    })
+    Ok(TaskBounds::with_margins(
+        nominal,
+        ro.reference_offset,
+        ro.reference_noise,
+        a0,
+    ))
 }
 
 /// The data of stage 2 (positions and errors from stage 1, the reference, the settings).
@@ -405,27 +364,16 @@ pub fn build_error_model(
         Some(smp) => {
             let pts: Vec<Vec<f64>> = smp.iter().map(|(p, _)| p.to_vec()).collect();
             let es: Vec<Vec<f64>> = smp.iter().map(|(_, e)| e.to_vec()).collect();
-            Some((smp, ErrorDataset::new(&pts, &es, Norm::Inf)?))
+            Some(ErrorDataset::new(&pts, &es, Norm::Inf)?)
         }
         None => None,
     };
     let slope_failures = std::sync::atomic::AtomicUsize::new(0);
     let slope_at = |r: f64| -> Result<SlopeEstimate, SimError> {
-        if let Some((smp, index)) = &samples_index {
-            let mut groups = Vec::with_capacity(slope_points.len());
-            for &i in &slope_points {
-                let near = index.within(&states[i], r)?;
-                groups.push(sightline_robust::LocalSamples {
-                    x_d: states[i].clone(),
-                    e_d: errs[i].clone(),
-                    states: near.iter().map(|n| smp[n.index].0.to_vec()).collect(),
-                    errors: near.iter().map(|n| smp[n.index].1.to_vec()).collect(),
-                });
-            }
-            return Ok(sightline_robust::estimate_slope_from_samples(
-                &groups,
-                r,
-                Norm::Inf,
+        if let Some(index) = &samples_index {
+            // The samples within r of each training point form its group.
+            return Ok(sightline_robust::fit::slope_from_neighbours(
+                &dataset, index, r,
             )?);
         }
         let scheme = SamplingScheme::Lattice {
@@ -469,58 +417,28 @@ pub fn build_error_model(
         }
         Ok(margin_corrected_slope(s.max, eps, tau, r, l)?)
     };
-    let (radius_auto, radii) = match em.radius {
-        Some(r) => (false, vec![r]),
-        None => (true, em.radius_candidates.clone()),
+    let rule = match em.radius {
+        Some(r) => RadiusRule::Given(r),
+        None => RadiusRule::Auto(em.radius_candidates.clone()),
     };
-    let mut candidates = Vec::new();
-    let mut estimates = Vec::new();
-    for &r in &radii {
-        let s = slope_at(r)?;
-        let model = ErrorModel {
-            slope: slope_used(&s, r)?,
-            r0,
-            radius: r,
-        };
-        let (status, gm) = if radius_auto {
-            gamma_min(&robust_problem(cfg, model, &task, RobustObjective::L1)?)?
-        } else {
-            (SynthesisStatus::Optimal, None)
-        };
-        candidates.push(RadiusCandidate {
-            radius: r,
-            slope: model.slope,
-            slope_estimated: s.max,
-            gamma_min: gm,
-            status,
-        });
-        estimates.push(s);
-        progress();
-    }
-    let chosen = if radius_auto {
-        let best = candidates
-            .iter()
-            .enumerate()
-            .filter_map(|(i, c)| c.gamma_min.map(|g| (i, g)))
-            .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-        match best {
-            Some((i, _)) => i,
-            None => candidates
-                .iter()
-                .enumerate()
-                .max_by(|a, b| a.1.radius.total_cmp(&b.1.radius))
-                .map(|(i, _)| i)
-                .unwrap_or(0),
-        }
-    } else {
-        0
-    };
-    let slope = estimates.swap_remove(chosen);
-    let model = ErrorModel {
-        slope: candidates[chosen].slope,
+    let fitted = fit_radius(
         r0,
-        radius: radii[chosen],
-    };
+        &rule,
+        &|r| {
+            let s = slope_at(r)?;
+            let used = slope_used(&s, r)?;
+            Ok((s, used))
+        },
+        &|model| gamma_min(&robust_problem(cfg, model, &task, RobustObjective::L1)?),
+        progress,
+    )?;
+    let FittedRadius {
+        model,
+        slope,
+        candidates,
+        radius_auto,
+        ..
+    } = fitted;
     let lipschitz = em
         .lipschitz
         .map(|l| (l, em.lipschitz_tau.unwrap_or(model.radius / 2.0)));

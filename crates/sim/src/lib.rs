@@ -26,6 +26,7 @@ pub mod config;
 pub mod controllers;
 pub mod dashboard;
 pub mod data;
+pub mod design_data;
 pub mod error;
 pub mod error_model;
 pub mod explore;

@@ -5,6 +5,7 @@ pub mod bench;
 pub mod certify;
 pub mod cnn;
 pub mod controller_file;
+pub mod design;
 pub mod export;
 pub mod necessity;
 pub mod reduce;
