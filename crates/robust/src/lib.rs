@@ -65,7 +65,6 @@ pub use norm::Norm;
 pub use safe_set::{bin_profile, ProfileBin, ProfilePoint, SafeSet};
 pub use slope::{
     estimate_slope, estimate_slope_from_samples, grid_points_per_ball, lattice_points_in_ball,
-    margin_corrected_slope,
-    ErrorOracle, GenerativeModel, LocalSamples, PerceptionError, PerceptionMap, SamplingScheme,
-    SchemeRecord, SlopeEstimate,
+    margin_corrected_slope, ErrorOracle, GenerativeModel, LocalSamples, PerceptionError,
+    PerceptionMap, SamplingScheme, SchemeRecord, SlopeEstimate,
 };

@@ -12,7 +12,8 @@
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let dir = std::path::PathBuf::from(args.get(1).map(String::as_str).unwrap_or("examples/design"));
+    let dir =
+        std::path::PathBuf::from(args.get(1).map(String::as_str).unwrap_or("examples/design"));
     let text = std::fs::read_to_string(dir.join("synthetic.toml")).expect("read synthetic.toml");
     let cfg = sightline_sim::SyntheticConfig::from_toml_str(&text).expect("valid config");
     let (data, _) =

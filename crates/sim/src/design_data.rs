@@ -97,7 +97,10 @@ pub fn synthetic_design_data(
         .map(|(p, e)| [p[0] + e[0], p[1] + e[1]])
         .collect();
     let reference_settings = &cfg.reference;
-    let kmax = cfg.rollouts.steps.min(Reference::period(reference_settings));
+    let kmax = cfg
+        .rollouts
+        .steps
+        .min(Reference::period(reference_settings));
     let reference = (0..=kmax + 1)
         .map(|k| Reference::at(reference_settings, k))
         .collect();
@@ -201,10 +204,11 @@ pub fn system_toml(cfg: &SyntheticConfig) -> Result<String, SimError> {
     {
         return Err(SimError::Stage {
             stage: "design data",
-            message: "rollouts.reference_noise, rollouts.initial_state_std, synthesis.design_margin \
+            message:
+                "rollouts.reference_noise, rollouts.initial_state_std, synthesis.design_margin \
                       and synthesis.fixed_bound have no equivalent in SYSTEM.toml; set them to \
                       their defaults"
-                .into(),
+                    .into(),
         });
     }
     let d = cfg.design_settings();

@@ -33,10 +33,10 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use sightline_lti::{double_integrator, tracking_error_form, InputScaling, Mat};
+use sightline_robust::fit::{fit_radius, FittedRadius, RadiusRule};
 use sightline_robust::synthesis::{
     ErrorModel, RobustObjective, RobustProblem, SearchSettings, WaypointTask,
 };
-use sightline_robust::fit::{fit_radius, FittedRadius, RadiusRule};
 use sightline_robust::{
     bin_profile, estimate_slope, margin_corrected_slope, Certificate, ErrorDataset, ErrorOracle,
     Norm, ProfileBin, ProfilePoint, SafeSet, SamplingScheme, SchemeRecord, SlopeEstimate,

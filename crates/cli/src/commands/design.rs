@@ -31,8 +31,8 @@ use sightline_robust::fit::{
 };
 use sightline_robust::limits::{feasibility_limits, FeasibilityLimits};
 use sightline_robust::synthesis::{
-    robust_synthesis, ErrorModel, RobustObjective, RobustProblem, RobustSynthesis,
-    SearchSettings, WaypointTask,
+    robust_synthesis, ErrorModel, RobustObjective, RobustProblem, RobustSynthesis, SearchSettings,
+    WaypointTask,
 };
 use sightline_robust::{
     bin_profile, Certificate, CertificateSpec, ErrorDataset, Norm, ProfilePoint, SafeSet,
@@ -355,7 +355,12 @@ impl Npz {
     }
 
     /// A 2-D float array (float64, or float32 widened) with `cols` columns, every entry finite.
-    fn matrix(&mut self, name: &str, cols: usize, meaning: &str) -> Result<Vec<Vec<f64>>, CliError> {
+    fn matrix(
+        &mut self,
+        name: &str,
+        cols: usize,
+        meaning: &str,
+    ) -> Result<Vec<Vec<f64>>, CliError> {
         self.require(name)?;
         let a: ArrayD<f64> = match self.reader.by_name::<ndarray::OwnedRepr<f64>, IxDyn>(name) {
             Ok(a) => a,
@@ -491,6 +496,12 @@ pub fn read_reference(path: &Path, cols: usize) -> Result<Vec<Vec<f64>>, CliErro
     Ok(rows)
 }
 
+/// SAMPLES.npz: the centre of each sample, its tracked coordinates and its error.
+type Samples = (Vec<usize>, Vec<Vec<f64>>, Vec<Vec<f64>>);
+
+/// A controller found: the problem and its synthesis.
+type Found = (RobustProblem, RobustSynthesis);
+
 /// Everything read and validated, before any computation.
 struct Inputs {
     cfg: Config,
@@ -501,7 +512,7 @@ struct Inputs {
     points: Vec<Vec<f64>>,
     errors: Vec<Vec<f64>>,
     /// SAMPLES.npz: centres, points (tracked), errors.
-    samples: Option<(Vec<usize>, Vec<Vec<f64>>, Vec<Vec<f64>>)>,
+    samples: Option<Samples>,
     reference: Option<Vec<Vec<f64>>>,
     task_flags: Option<(f64, f64)>,
     rule: RadiusRule,
@@ -716,7 +727,11 @@ fn read_inputs(a: &DesignArgs) -> Result<Inputs, CliError> {
     };
     // TRAIN.npz.
     let mut train = Npz::open(&a.data)?;
-    let states = train.matrix("states", n, "one row per training state x_d, n columns as [system] a")?;
+    let states = train.matrix(
+        "states",
+        n,
+        "one row per training state x_d, n columns as [system] a",
+    )?;
     let meas = train.matrix(
         "measurements",
         p,
@@ -763,7 +778,10 @@ fn read_inputs(a: &DesignArgs) -> Result<Inputs, CliError> {
                 ));
             }
             if centers.is_empty() {
-                return Err(bad(s.field("centers"), "is empty; give at least one sample"));
+                return Err(bad(
+                    s.field("centers"),
+                    "is empty; give at least one sample",
+                ));
             }
             let nt = states.len() as i128;
             let mut idx = Vec::with_capacity(centers.len());
@@ -849,7 +867,7 @@ fn gamma_min(p: &RobustProblem) -> Result<(SynthesisStatus, Option<f64>), CliErr
 
 /// Runs the design (no files written): returns the results and, when a controller was found,
 /// the synthesis.
-fn compute(inp: &Inputs) -> Result<(Outcome, Option<(RobustProblem, RobustSynthesis)>, Profile), CliError> {
+fn compute(inp: &Inputs) -> Result<(Outcome, Option<Found>, Profile), CliError> {
     let t0 = std::time::Instant::now();
     let all = ErrorDataset::new(&inp.points, &inp.errors, Norm::Inf)?;
     let r0 = all.r0();
@@ -876,7 +894,12 @@ fn compute(inp: &Inputs) -> Result<(Outcome, Option<(RobustProblem, RobustSynthe
             let far = wp
                 .iter()
                 .enumerate()
-                .map(|(k, w)| (k, safe_data.nearest(w).map(|n| n.distance).unwrap_or(f64::NAN)))
+                .map(|(k, w)| {
+                    (
+                        k,
+                        safe_data.nearest(w).map(|n| n.distance).unwrap_or(f64::NAN),
+                    )
+                })
                 .max_by(|a, b| a.1.total_cmp(&b.1))
                 .map(|(k, _)| k);
             (
@@ -954,9 +977,8 @@ fn compute(inp: &Inputs) -> Result<(Outcome, Option<(RobustProblem, RobustSynthe
         &|model| gamma_min(&robust_problem(inp, model, &task)),
         &|| {},
     )?;
-    let used_at = |r: f64| -> Result<usize, CliError> {
-        Ok(slope_at(r)?.0.samples_per_point.iter().sum())
-    };
+    let used_at =
+        |r: f64| -> Result<usize, CliError> { Ok(slope_at(r)?.0.samples_per_point.iter().sum()) };
     let mut candidates = Vec::with_capacity(fitted.candidates.len());
     for c in &fitted.candidates {
         candidates.push(CandidateRecord {
@@ -976,7 +998,9 @@ fn compute(inp: &Inputs) -> Result<(Outcome, Option<(RobustProblem, RobustSynthe
     let (outcome, code) = match syn.status {
         SynthesisStatus::Optimal if certified => ("certified", exit::OK),
         SynthesisStatus::Optimal => ("not_certified", exit::NOT_CERTIFIED),
-        SynthesisStatus::Infeasible | SynthesisStatus::Unbounded => ("infeasible", exit::INFEASIBLE),
+        SynthesisStatus::Infeasible | SynthesisStatus::Unbounded => {
+            ("infeasible", exit::INFEASIBLE)
+        }
         _ => ("not_solved", exit::NOT_SOLVED),
     };
     let diagnosis = if code == exit::INFEASIBLE {
@@ -1197,7 +1221,9 @@ fn write_profile(
     use sightline_report::{scatter_plot, write_csv, LineSeries, ScatterSeries};
     let split = |pts: &[ProfilePoint]| {
         (
-            pts.iter().map(|p| p.distance_to_nearest).collect::<Vec<_>>(),
+            pts.iter()
+                .map(|p| p.distance_to_nearest)
+                .collect::<Vec<_>>(),
             pts.iter().map(|p| p.error_norm).collect::<Vec<_>>(),
         )
     };
@@ -1363,7 +1389,11 @@ pub fn run(a: &DesignArgs) -> Result<Outcome, CliError> {
     let inp = read_inputs(a)?;
     let (mut outcome, synthesis, profile) = compute(&inp)?;
     if let TaskSource::Reference { path, .. } = &mut outcome.error_model.task_source {
-        *path = a.reference.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
+        *path = a
+            .reference
+            .as_ref()
+            .map(|p| p.display().to_string())
+            .unwrap_or_default();
     }
     // Write into a temporary sibling, then rename into place.
     let out = &a.out;
@@ -1422,7 +1452,12 @@ pub fn run(a: &DesignArgs) -> Result<Outcome, CliError> {
         files.push(p);
         let mut names: Vec<String> = files
             .iter()
-            .map(|f| f.strip_prefix(&tmp).unwrap_or(f).to_string_lossy().into_owned())
+            .map(|f| {
+                f.strip_prefix(&tmp)
+                    .unwrap_or(f)
+                    .to_string_lossy()
+                    .into_owned()
+            })
             .collect();
         names.push("summary.md".into());
         names.push("summary.json".into());
