@@ -178,6 +178,27 @@ fn certificate_spec(
     })
 }
 
+/// [`certificate_spec`] when `--config` or any model flag is given; `None` otherwise (the
+/// command then uses the specification stored in the controller file).
+fn given_spec(
+    config: Option<&PathBuf>,
+    model: &ModelArgs,
+    nominal_closeness: Option<f64>,
+) -> Result<Option<sightline_robust::CertificateSpec>, CliError> {
+    let given = model.slope.is_some()
+        || model.r0.is_some()
+        || model.radius.is_some()
+        || model.delta_ref.is_some()
+        || model.r_ref.is_some()
+        || model.tracking_states.is_some()
+        || nominal_closeness.is_some();
+    if config.is_some() || given {
+        certificate_spec(config, model, nominal_closeness).map(Some)
+    } else {
+        Ok(None)
+    }
+}
+
 #[derive(Subcommand)]
 enum SweepAction {
     /// Merge sweep outputs (shards of one sweep) into one directory.
@@ -216,6 +237,7 @@ enum Command {
         /// A controller file written by `synth --save` (validated before use).
         controller: PathBuf,
         /// Take the error model from this config's [robust] table (no model flags with it).
+        /// Without --config and without model flags: the specification stored in the file.
         #[arg(long)]
         config: Option<PathBuf>,
         #[command(flatten)]
@@ -232,7 +254,8 @@ enum Command {
     Audit {
         /// A controller file written by `synth --save` (validated before use).
         controller: PathBuf,
-        /// Take the error model and task from this config's [robust] table.
+        /// Take the error model and task from this config's [robust] table. Without --config
+        /// and without model flags: the specification stored in the file.
         #[arg(long)]
         config: Option<PathBuf>,
         #[command(flatten)]
@@ -560,7 +583,7 @@ fn bench_audit(runs: usize, json: bool) -> Result<i32, CliError> {
     let mut last = None;
     for _ in 0..runs {
         let t0 = std::time::Instant::now();
-        let a = audit::run(&path, &spec, &settings)?;
+        let a = audit::run(&path, Some(spec.clone()), &settings)?;
         times.push(t0.elapsed().as_secs_f64());
         last = Some(a);
     }
@@ -714,8 +737,8 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             nominal_closeness,
             json,
         } => {
-            let spec = certificate_spec(config.as_ref(), &model, nominal_closeness)?;
-            let rep = certify::run(&controller, &spec)?;
+            let spec = given_spec(config.as_ref(), &model, nominal_closeness)?;
+            let rep = certify::run(&controller, spec)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&rep).expect("json"));
             } else {
@@ -735,13 +758,13 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             seed,
             json,
         } => {
-            let spec = certificate_spec(config.as_ref(), &model, None)?;
+            let spec = given_spec(config.as_ref(), &model, None)?;
             let settings = sightline_robust::AuditSettings {
                 steps,
                 seed,
                 ..Default::default()
             };
-            let rep = audit::run(&controller, &spec, &settings)?;
+            let rep = audit::run(&controller, spec, &settings)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&rep).expect("json"));
             } else {
@@ -770,16 +793,7 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                     ))
                 }
             };
-            let given = model.slope.is_some()
-                || model.r0.is_some()
-                || model.radius.is_some()
-                || model.delta_ref.is_some()
-                || model.tracking_states.is_some();
-            let spec = if config.is_some() || given {
-                Some(certificate_spec(config.as_ref(), &model, None)?)
-            } else {
-                None
-            };
+            let spec = given_spec(config.as_ref(), &model, None)?;
             let table = if table {
                 table_orders.unwrap_or_else(|| reduce::default_table(usize::MAX))
             } else {

@@ -205,3 +205,56 @@ fn negative_values_need_no_equals_sign() {
         run.describe()
     );
 }
+
+/// Without `--config` and without model flags, `certify` and `audit` use the specification the
+/// file stores (a robust design records it) and say so; the certificate equals the one computed
+/// from the config the controller was designed with. A nominal controller stores none: usage
+/// error (exit 2) naming the flags to give.
+#[test]
+fn without_flags_the_stored_specification_is_used() {
+    let dir = tempdir();
+    synth_save(dir.path(), &robust_config(50, ""), "k.json");
+    let stored = sightline(dir.path(), &["certify", "k.json", "--json"]);
+    assert_eq!(stored.code, Some(0), "{}", stored.describe());
+    let stored = json(&stored.stdout);
+    assert_eq!(stored["spec_source"], "stored_in_file");
+    let given = json(
+        &sightline(
+            dir.path(),
+            &["certify", "k.json", "--config", "cfg.toml", "--json"],
+        )
+        .stdout,
+    );
+    assert_eq!(given["spec_source"], "given");
+    assert_eq!(stored["spec"], given["spec"]);
+    assert_eq!(stored["certificate"], given["certificate"]);
+    // The spec is the preset's [robust] table, read here from the TOML independently.
+    let cfg: toml::Value = toml::from_str(&robust_config(50, "")).unwrap();
+    for key in ["slope", "r0", "radius"] {
+        assert_eq!(
+            stored["spec"][key].as_f64().unwrap(),
+            cfg["robust"][key].as_float().unwrap(),
+            "{key}"
+        );
+    }
+    let human = sightline(dir.path(), &["certify", "k.json"]);
+    assert!(
+        human.stdout.contains("stored in the controller file"),
+        "{}",
+        human.stdout
+    );
+    let audit = sightline(dir.path(), &["audit", "k.json", "--steps", "41", "--json"]);
+    assert_eq!(audit.code, Some(0), "{}", audit.describe());
+
+    let nominal = sightline(Path::new("."), &["presets", "paper-waypoint"]);
+    let nominal = nominal.stdout.replace("horizon = 200", "horizon = 50");
+    std::fs::write(dir.path().join("nom.toml"), nominal).unwrap();
+    let run = sightline(dir.path(), &["synth", "nom.toml", "--save", "n.json"]);
+    assert_eq!(run.code, Some(0), "{}", run.describe());
+    for cmd in ["certify", "audit"] {
+        let run = sightline(dir.path(), &[cmd, "n.json"]);
+        assert_eq!(run.code, Some(2), "{cmd}: {}", run.describe());
+        assert!(run.stderr.contains("--slope"), "{cmd}: {}", run.stderr);
+        assert!(run.stdout.is_empty(), "{cmd}: {}", run.stdout);
+    }
+}

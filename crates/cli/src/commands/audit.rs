@@ -15,12 +15,16 @@ pub fn default_state_space_steps(norm_horizon: usize) -> usize {
 /// Exit code 6: the audit found a violation of a certified bound (a bug in the certificate).
 pub const VIOLATION: i32 = 6;
 
-/// Audit a saved controller (validated first) against `spec`.
+/// Audit a saved controller (validated first) against `spec`, or, when `None`, against the
+/// specification stored in the file.
 pub fn run(
     path: &std::path::Path,
-    spec: &CertificateSpec,
+    spec: Option<CertificateSpec>,
     settings: &AuditSettings,
 ) -> Result<AuditReport, CliError> {
+    let any = load_any(path)?;
+    let (spec, _) = any.spec_or_stored(spec)?;
+    let spec = &spec;
     if !matches!(
         spec.closeness,
         sightline_robust::ClosenessSpec::Waypoint { .. }
@@ -30,7 +34,7 @@ pub fn run(
                 .into(),
         ));
     }
-    match load_any(path)? {
+    match any {
         AnyController::Fir(file) => Ok(audit(&file.system, &file.response, spec, settings)?),
         AnyController::StateSpace(file) => {
             // The certificate from the infinite-horizon norms; the simulation is the state-space

@@ -1,6 +1,6 @@
 //! `sightline certify`: Theorem 4.1 for a saved controller and an error model.
 
-use crate::commands::ss_file::{certify_state_space, load_any, AnyController};
+use crate::commands::ss_file::{certify_state_space, load_any, AnyController, SpecSource};
 use crate::CliError;
 use serde::{Deserialize, Serialize};
 use sightline_lti::infinite_horizon::InfiniteHorizonNorms;
@@ -15,6 +15,9 @@ pub struct CertifyReport {
     pub certified: bool,
     /// The specification certified against (error model, closeness, tracked states).
     pub spec: CertificateSpec,
+    /// `"given"` (flags or `--config`) or `"stored_in_file"` (no model flags: the file's own
+    /// record of the specification it was designed for; the certificate is still recomputed).
+    pub spec_source: SpecSource,
     /// The full certificate record.
     pub certificate: Certificate,
     /// For a state-space controller file: the infinite-horizon norms (with their proven tail
@@ -24,9 +27,16 @@ pub struct CertifyReport {
 }
 
 /// Certify a saved controller (validated first: a file that fails validation is an error, exit
-/// code 2, never a certificate).
-pub fn run(path: &std::path::Path, spec: &CertificateSpec) -> Result<CertifyReport, CliError> {
-    let (certificate, infinite_horizon) = match load_any(path)? {
+/// code 2, never a certificate) against `spec`, or, when `None`, against the specification
+/// stored in the file.
+pub fn run(
+    path: &std::path::Path,
+    spec: Option<CertificateSpec>,
+) -> Result<CertifyReport, CliError> {
+    let any = load_any(path)?;
+    let (spec, spec_source) = any.spec_or_stored(spec)?;
+    let spec = &spec;
+    let (certificate, infinite_horizon) = match any {
         AnyController::Fir(file) => (certify_response(&file.system, &file.response, spec)?, None),
         AnyController::StateSpace(file) => {
             let (c, n) = certify_state_space(&file.system, &file.controller, spec)?;
@@ -37,6 +47,7 @@ pub fn run(path: &std::path::Path, spec: &CertificateSpec) -> Result<CertifyRepo
         controller: path.display().to_string(),
         certified: certificate.verdict.is_certified(),
         spec: spec.clone(),
+        spec_source,
         certificate,
         infinite_horizon,
     })
@@ -46,6 +57,9 @@ pub fn run(path: &std::path::Path, spec: &CertificateSpec) -> Result<CertifyRepo
 pub fn print_human(r: &CertifyReport) -> String {
     let c = &r.certificate;
     let mut s = format!("Sightline certificate (Theorem 4.1) for {}\n", r.controller);
+    if r.spec_source == SpecSource::StoredInFile {
+        s.push_str("  error model and task: the ones stored in the controller file (no model flags given)\n");
+    }
     let rows = match &r.spec.tracking_states {
         Some(ts) => format!(" (tracked states {ts:?})"),
         None => String::new(),

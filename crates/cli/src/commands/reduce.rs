@@ -128,32 +128,6 @@ pub struct ReduceReport {
     pub factor_seconds: f64,
 }
 
-/// The specification: the flags, else the file's stored one.
-fn spec_of(
-    file: &AnyController,
-    given: Option<CertificateSpec>,
-) -> Result<CertificateSpec, CliError> {
-    if let Some(s) = given {
-        return Ok(s);
-    }
-    let stored = match file {
-        AnyController::Fir(f) => f
-            .synthesis
-            .get("certificate_spec")
-            .cloned()
-            .and_then(|v| serde_json::from_value::<Option<CertificateSpec>>(v).ok())
-            .flatten(),
-        AnyController::StateSpace(f) => f.certificate_spec.clone(),
-    };
-    stored.ok_or_else(|| {
-        CliError::Usage(
-            "the controller file stores no certificate specification (it was not written by a robust \
-             synthesis of this version): give --config F or --slope S --r0 R0 --radius R --delta-ref D --r-ref RR"
-                .into(),
-        )
-    })
-}
-
 /// Taps `0..=horizon` of the four responses and the tracked blocks, and a per-block tail
 /// bound beyond them: `[phi_xw, phi_xe, phi_uw, phi_ue, [I 0] phi_xe, [I 0] phi_xw H]`.
 struct Taps {
@@ -325,7 +299,7 @@ pub fn run(args: &ReduceArgs) -> Result<(ReduceReport, i32), CliError> {
         }
     }
     let file = load_any(&args.input)?;
-    let spec = spec_of(&file, args.spec.clone())?;
+    let (spec, _) = file.spec_or_stored(args.spec.clone())?;
     let system = file.system().clone();
     let (full_certificate, full_norms) = match &file {
         AnyController::Fir(f) => (certify_response(&f.system, &f.response, &spec)?, None),

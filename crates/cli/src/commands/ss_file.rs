@@ -65,6 +65,41 @@ impl AnyController {
         }
     }
 
+    /// The certificate specification stored in the file by the synthesis that wrote it (a
+    /// robust `synth --save` or `design` stores it under `synthesis.certificate_spec`, `reduce`
+    /// at the top level); `None` for a nominal design or a file of an older version.
+    pub fn stored_spec(&self) -> Option<CertificateSpec> {
+        match self {
+            AnyController::Fir(f) => f
+                .synthesis
+                .get("certificate_spec")
+                .cloned()
+                .and_then(|v| serde_json::from_value::<Option<CertificateSpec>>(v).ok())
+                .flatten(),
+            AnyController::StateSpace(f) => f.certificate_spec.clone(),
+        }
+    }
+
+    /// `given` when there is one, else [`Self::stored_spec`], else a usage error saying which
+    /// flags to give. The second value says where the specification came from.
+    pub fn spec_or_stored(
+        &self,
+        given: Option<CertificateSpec>,
+    ) -> Result<(CertificateSpec, SpecSource), CliError> {
+        if let Some(s) = given {
+            return Ok((s, SpecSource::Given));
+        }
+        self.stored_spec()
+            .map(|s| (s, SpecSource::StoredInFile))
+            .ok_or_else(|| {
+                CliError::Usage(
+                    "the controller file stores no certificate specification (it was not written by a robust \
+                     synthesis of this version): give --config F or --slope S --r0 R0 --radius R --delta-ref D --r-ref RR"
+                        .into(),
+                )
+            })
+    }
+
     /// The dense realisation.
     pub fn realisation(&self) -> StateSpaceController {
         match self {
@@ -72,6 +107,18 @@ impl AnyController {
             AnyController::StateSpace(f) => f.controller.clone(),
         }
     }
+}
+
+/// Where the certificate specification of `certify` / `audit` / `reduce` came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SpecSource {
+    /// The command line (`--config` or the model flags).
+    Given,
+    /// The controller file's own record of the specification it was designed for. The
+    /// certificate is still recomputed from the stored response; only the error model and task
+    /// are taken from the file.
+    StoredInFile,
 }
 
 fn invalid(field: impl Into<String>, message: impl Into<String>) -> CliError {
