@@ -210,6 +210,17 @@ fn design_reproduces_the_synthetic_pipelines_robust_controller() {
     args.extend(flags.iter().map(String::as_str));
     let run = sightline(d, &args);
     assert_eq!(run.code, Some(0), "certify: {}", run.describe());
+    // ... and without flags, from the specification stored in the file.
+    let run = sightline(d, &["certify", "out/controller.json", "--json"]);
+    assert_eq!(
+        run.code,
+        Some(0),
+        "certify (stored spec): {}",
+        run.describe()
+    );
+    let rep: Value = serde_json::from_str(&run.stdout).unwrap();
+    assert_eq!(rep["spec"]["slope"], s["model"]["slope"]);
+    assert_eq!(rep["spec"]["radius"], s["model"]["radius"]);
     let mut args = vec!["audit", "out/controller.json", "--steps", "101"];
     args.extend(flags.iter().map(String::as_str));
     let run = sightline(d, &args);

@@ -1441,7 +1441,7 @@ pub fn run(a: &DesignArgs) -> Result<Outcome, CliError> {
             files.push(npz);
             // The certificate, recomputed from the saved file as `certify` does.
             let spec: CertificateSpec = problem.certificate_spec();
-            let cert = crate::commands::certify::run(&json, &spec)?;
+            let cert = crate::commands::certify::run(&json, Some(spec))?;
             let p = tmp.join("certificate.json");
             crate::fsutil::write_atomic(&p, &json_text(&cert))?;
             files.push(p);
