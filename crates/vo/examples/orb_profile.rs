@@ -4,6 +4,10 @@
 //! ```sh
 //! cargo run --release -p sightline-vo --example orb_profile -- 20
 //! ```
+//!
+//! It also prints a digest (FNV-1a) of every feature of the 18 frames at 800 x 600 and of
+//! their 400 x 300 and 320 x 240 resamplings, and of the localised poses: an optimisation of
+//! the extractor or the matcher that leaves the digest unchanged changes no result.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -18,7 +22,28 @@ fn cpu() -> f64 {
         .map_or(0.0, |ns| ns * 1e-9)
 }
 
-use sightline_vo::{Database, OrbExtractor, OrbSettings, PosedFrame, VoSettings};
+use sightline_vo::{Database, Features, OrbExtractor, OrbSettings, PosedFrame, VoSettings};
+
+/// FNV-1a over bytes.
+fn fnv(h: u64, bytes: &[u8]) -> u64 {
+    bytes
+        .iter()
+        .fold(h, |h, &b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+}
+
+fn digest_features(h: u64, f: &Features) -> u64 {
+    let mut h = h;
+    for (k, d) in f.keypoints.iter().zip(&f.descriptors) {
+        for v in [k.x, k.y, k.angle, k.response] {
+            h = fnv(h, &v.to_bits().to_le_bytes());
+        }
+        h = fnv(h, &[k.octave]);
+        for w in d.0 {
+            h = fnv(h, &w.to_le_bytes());
+        }
+    }
+    fnv(h, &(f.len() as u64).to_le_bytes())
+}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let reps: usize = std::env::args()
@@ -56,6 +81,30 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let q_ms = t.elapsed().as_secs_f64() * 1e3 / reps as f64;
     let q_cpu = (cpu() - c0) * 1e3 / reps as f64;
+    // Digest of the features at three resolutions and of the localised poses.
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    let grays = set
+        .database
+        .iter()
+        .map(|f| &f.gray)
+        .chain(set.queries.iter().map(|q| &q.0.gray));
+    for g in grays {
+        h = digest_features(h, &ex.extract(g)?);
+        for (w, hh) in [(400, 300), (320, 240)] {
+            h = digest_features(h, &ex.extract(&g.resize_bilinear(w, hh))?);
+        }
+    }
+    let mut hp = 0xcbf2_9ce4_8422_2325u64;
+    for (i, q) in set.queries.iter().enumerate() {
+        if let Ok(l) = db.localise(&q.0.gray, i as u64) {
+            hp = fnv(hp, &(l.frame as u64).to_le_bytes());
+            hp = fnv(hp, &(l.inliers as u64).to_le_bytes());
+            for v in l.pose.translation.iter() {
+                hp = fnv(hp, &v.to_bits().to_le_bytes());
+            }
+        }
+    }
+    println!("digest: features {h:016x}, poses {hp:016x}");
     println!(
         "orb {orb_ms:.1} ms/frame wall, {orb_cpu:.1} ms CPU ({} features), database of {} frames {build_ms:.0} ms, query {q_ms:.1} ms wall, {q_cpu:.1} ms CPU ({ok}/{reps} localised)",
         n / reps,
