@@ -5,7 +5,7 @@
 //! cargo run --release -p sightline-vo --example orb_profile -- 20
 //! ```
 //!
-//! It also prints a digest (FNV-1a) of every feature of the 18 frames at 800 x 600 and of
+//! With `--digest` (`orb_profile 4 --digest`) it also prints a digest (FNV-1a) of every feature of the 18 frames at 800 x 600 and of
 //! their 400 x 300 and 320 x 240 resamplings, and of the localised poses: an optimisation of
 //! the extractor or the matcher that leaves the digest unchanged changes no result.
 
@@ -81,6 +81,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let q_ms = t.elapsed().as_secs_f64() * 1e3 / reps as f64;
     let q_cpu = (cpu() - c0) * 1e3 / reps as f64;
+    println!(
+        "orb {orb_ms:.1} ms/frame wall, {orb_cpu:.1} ms CPU ({} features), database of {} frames {build_ms:.0} ms, query {q_ms:.1} ms wall, {q_cpu:.1} ms CPU ({ok}/{reps} localised)",
+        n / reps,
+        frames.len()
+    );
+    if std::env::args().nth(2).as_deref() != Some("--digest") {
+        return Ok(());
+    }
     // Digest of the features at three resolutions and of the localised poses.
     let mut h = 0xcbf2_9ce4_8422_2325u64;
     let grays = set
@@ -105,10 +113,5 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     println!("digest: features {h:016x}, poses {hp:016x}");
-    println!(
-        "orb {orb_ms:.1} ms/frame wall, {orb_cpu:.1} ms CPU ({} features), database of {} frames {build_ms:.0} ms, query {q_ms:.1} ms wall, {q_cpu:.1} ms CPU ({ok}/{reps} localised)",
-        n / reps,
-        frames.len()
-    );
     Ok(())
 }

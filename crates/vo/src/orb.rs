@@ -195,8 +195,11 @@ pub struct OrbExtractor {
     pattern_x: Vec<i32>,
     /// Their y coordinates.
     pattern_y: Vec<i32>,
-    /// `umax[v]`: half-width of the orientation disc at row offset `v`.
-    umax: Vec<i32>,
+    /// `disc_mask[v][k]`: -1 (all bits) where column offset `u = k - 15` lies in the
+    /// orientation disc at row offset `v` (`|u| <= umax(v)`), else 0; `k` = 31 is outside.
+    disc_mask: [[i16; 32]; 16],
+    /// `disc_v[v][k]`: `v` inside the disc, else 0 (the `y` weight of `m01`).
+    disc_v: [[i16; 32]; 16],
 }
 
 /// The 16 offsets of the radius-3 Bresenham circle, clockwise from the top.
@@ -240,7 +243,8 @@ impl OrbExtractor {
             pattern_x: pts().map(|q| q.0 as i32).collect(),
             pattern_y: pts().map(|q| q.1 as i32).collect(),
             pattern,
-            umax: disc_bounds(HALF_PATCH),
+            disc_mask: disc_weights(HALF_PATCH, |_| -1),
+            disc_v: disc_weights(HALF_PATCH, |v| v as i16),
         })
     }
 
@@ -414,35 +418,44 @@ impl OrbExtractor {
     }
 
     /// Intensity-centroid orientation at `(x, y)` of `img` (radians).
+    ///
+    /// Every disc row is read as 32 pixels (`u = -15..=16`) and masked, so the row loop has a
+    /// fixed length and vectorises on 16-bit lanes; the sums are exact integers:
+    /// `S_u = sum_v I(u, v)` over the disc's rows at column `u` (at most 31 * 255, fits
+    /// `i16`) and `T_u = sum_v v (I(u, v) - I(u, -v))` (at most 120 * 255), then
+    /// `m10 = sum_u u S_u`, `m01 = sum_u T_u` in `i32`.
     #[inline(always)]
     fn intensity_centroid_angle(&self, img: &GrayImage, x: u16, y: u16) -> f32 {
-        let w = img.width() as isize;
+        let w = img.width();
         let data = img.as_slice();
-        let c = y as isize * w + x as isize;
-        // i32 is exact: |m10|, |m01| <= 15 * 255 * 709 < 2^23. Rows as slices (bounds checked
-        // once per row, the inner sums vectorise).
-        let (mut m01, mut m10) = (0i32, 0i32);
-        let h = HALF_PATCH as isize;
-        let mid = &data[(c - h) as usize..=(c + h) as usize];
-        for (u, &p) in (-HALF_PATCH..=HALF_PATCH).zip(mid) {
-            m10 += u * p as i32;
+        let h = HALF_PATCH as usize;
+        // Columns x - 15 ..= x + 16: x + 16 < width - EDGE_THRESHOLD + 16 < width.
+        let base = y as usize * w + x as usize - h;
+        let mut s = [0i16; 32];
+        let mut t = [0i16; 32];
+        let mid: &[u8; 32] = data[base..base + 32].try_into().expect("32 pixels");
+        for ((sk, &p), &m) in s.iter_mut().zip(mid).zip(&self.disc_mask[0]) {
+            *sk = p as i16 & m;
         }
-        for v in 1..=HALF_PATCH {
-            let d = self.umax[v as usize];
-            let (lo_p, lo_m) = (
-                c + v as isize * w - d as isize,
-                c - v as isize * w - d as isize,
-            );
-            let n = (2 * d + 1) as usize;
-            let plus = &data[lo_p as usize..lo_p as usize + n];
-            let minus = &data[lo_m as usize..lo_m as usize + n];
-            let mut vsum = 0i32;
-            for ((u, &a), &b) in (-d..=d).zip(plus).zip(minus) {
-                let (a, b) = (a as i32, b as i32);
-                vsum += a - b;
-                m10 += u * (a + b);
+        for v in 1..=h {
+            let plus: &[u8; 32] = data[base + v * w..base + v * w + 32]
+                .try_into()
+                .expect("32 pixels");
+            let minus: &[u8; 32] = data[base - v * w..base - v * w + 32]
+                .try_into()
+                .expect("32 pixels");
+            let (mask, wv) = (&self.disc_mask[v], &self.disc_v[v]);
+            for k in 0..32 {
+                let (a, b) = (plus[k] as i16, minus[k] as i16);
+                s[k] += (a + b) & mask[k];
+                t[k] += (a - b) * wv[k];
             }
-            m01 += v * vsum;
+        }
+        let mut m10 = 0i32;
+        let mut m01 = 0i32;
+        for (k, (&sk, &tk)) in s.iter().zip(&t).enumerate() {
+            m10 += (k as i32 - HALF_PATCH) * sk as i32;
+            m01 += tk as i32;
         }
         (m01 as f32).atan2(m10 as f32)
     }
@@ -483,9 +496,12 @@ struct Corner {
     score: u8,
 }
 
-/// Candidates of row `y` in `[xa, xb)`: pixels passing the compass test (at least 2 of the
-/// circle's pixels 0, 4, 8, 12 beyond the threshold on the same side, necessary for a 9-arc),
-/// then the full arc test. Written as plain slice arithmetic so the first pass vectorises.
+/// Candidates of row `y` in `[xa, xb)`: pixels passing the even-point test, then the full arc
+/// test. A 9-arc of the 16-pixel circle contains 4 or 5 consecutive even positions
+/// (`0, 2, ..., 14`), so a corner has 4 cyclically consecutive even pixels all beyond the
+/// threshold on the same side; testing that first is necessary, not sufficient, and discards
+/// most pixels with 8 row-slice comparisons per side. Written as plain slice arithmetic so the
+/// test vectorises; the survivors are found 8 flags at a time.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn fast_row(
@@ -499,42 +515,82 @@ fn fast_row(
     out: &mut Vec<(usize, u8)>,
 ) {
     out.clear();
-    let row = &data[y * w + xa..y * w + xb];
-    let up = &data[(y - 3) * w + xa..(y - 3) * w + xb];
-    let down = &data[(y + 3) * w + xa..(y + 3) * w + xb];
-    let left = &data[y * w + xa - 3..y * w + xb - 3];
-    let right = &data[y * w + xa + 3..y * w + xb + 3];
+    let n = xb - xa;
+    let at = |dx: isize, dy: isize| -> &[u8] {
+        let s = ((y as isize + dy) * w as isize + xa as isize + dx) as usize;
+        &data[s..s + n]
+    };
+    let row = at(0, 0);
+    // The even circle positions 0, 2, ..., 14 (see `CIRCLE`), clockwise from the top.
+    let e: [&[u8]; 8] = [
+        at(0, -3),
+        at(2, -2),
+        at(3, 0),
+        at(2, 2),
+        at(0, 3),
+        at(-2, 2),
+        at(-3, 0),
+        at(-2, -2),
+    ];
     const CHUNK: usize = 64;
-    let n = row.len();
     let mut start = 0;
     while start < n {
         let end = (start + CHUNK).min(n);
-        let mut flags = [0u8; CHUNK];
-        // Zipped sub-slices: no bounds checks in the loop, so it vectorises.
-        let lanes = row[start..end]
-            .iter()
-            .zip(&up[start..end])
-            .zip(&down[start..end])
-            .zip(&left[start..end])
-            .zip(&right[start..end]);
-        for (f, ((((&c, &u), &dn), &l), &r)) in flags.iter_mut().zip(lanes) {
-            let hi = c.saturating_add(t);
-            let lo = c.saturating_sub(t);
-            let b = (u > hi) as u8 + (dn > hi) as u8 + (l > hi) as u8 + (r > hi) as u8;
-            let d = (u < lo) as u8 + (dn < lo) as u8 + (l < lo) as u8 + (r < lo) as u8;
-            *f = ((b >= 2) | (d >= 2)) as u8;
-        }
-        for (k, &f) in flags[..end - start].iter().enumerate() {
-            if f != 0 {
+        let len = end - start;
+        let flags = if len == CHUNK {
+            let c: &[u8; CHUNK] = row[start..end].try_into().expect("a full chunk");
+            let ev: [&[u8; CHUNK]; 8] =
+                std::array::from_fn(|j| e[j][start..end].try_into().expect("a full chunk"));
+            even_test(c, ev, t)
+        } else {
+            // The tail chunk, padded (the padding's flags are dropped below).
+            let mut c = [0u8; CHUNK];
+            c[..len].copy_from_slice(&row[start..end]);
+            let mut ev = [[0u8; CHUNK]; 8];
+            for (dst, src) in ev.iter_mut().zip(&e) {
+                dst[..len].copy_from_slice(&src[start..end]);
+            }
+            even_test(&c, std::array::from_fn(|j| &ev[j]), t)
+        };
+        for (g, group) in flags[..len].chunks(8).enumerate() {
+            let mut bytes = [0u8; 8];
+            bytes[..group.len()].copy_from_slice(group);
+            let mut bits = u64::from_le_bytes(bytes);
+            while bits != 0 {
+                let byte = bits.trailing_zeros() / 8;
+                bits &= !(0xff << (8 * byte));
+                let k = g * 8 + byte as usize;
                 let x = xa + start + k;
-                let p = y * w + x;
-                if let Some(score) = corner_score(data, p, offsets, t) {
+                if let Some(score) = corner_score(data, y * w + x, offsets, t) {
                     out.push((x, score));
                 }
             }
         }
         start = end;
     }
+}
+
+/// The even-point test of [`fast_row`] on 64 pixels: flag `k` is non-zero when 4 cyclically
+/// consecutive of the even circle pixels `ev[0..8][k]` are all brighter than `c[k] + t` or all
+/// darker than `c[k] - t`. With saturating differences `ev - (c + t)` (positive iff brighter)
+/// and `(c - t) - ev` (positive iff darker), "all 4 positive" is "their minimum positive":
+/// minima of consecutive pairs, then of pairs of pairs, then the maximum over the 8 starts.
+#[inline(always)]
+fn even_test(c: &[u8; 64], ev: [&[u8; 64]; 8], t: u8) -> [u8; 64] {
+    let mut flags = [0u8; 64];
+    for k in 0..64 {
+        let hi = c[k].saturating_add(t);
+        let lo = c[k].saturating_sub(t);
+        let b: [u8; 8] = std::array::from_fn(|j| ev[j][k].saturating_sub(hi));
+        let d: [u8; 8] = std::array::from_fn(|j| lo.saturating_sub(ev[j][k]));
+        let arc = |e: [u8; 8]| -> u8 {
+            let p: [u8; 8] = std::array::from_fn(|j| e[j].min(e[(j + 1) & 7]));
+            let q: [u8; 8] = std::array::from_fn(|j| p[j].min(p[(j + 2) & 7]));
+            q.into_iter().fold(0, u8::max)
+        };
+        flags[k] = arc(b).max(arc(d));
+    }
+    flags
 }
 
 /// `Some(score)` if `data[p]` is a FAST-9 corner at threshold `t`. The score is Rosten and
@@ -617,6 +673,22 @@ fn disc_bounds(r: i32) -> Vec<i32> {
     (0..=r)
         .map(|v| (((r * r - v * v) as f64).sqrt()).floor() as i32)
         .collect()
+}
+
+/// Per row offset `v = 0..=15`, 32 column weights for `u = k - 15`: `inside(v)` where
+/// `|u| <= umax(v)` (the disc of radius `r = 15`), else 0.
+fn disc_weights(r: i32, inside: impl Fn(i32) -> i16) -> [[i16; 32]; 16] {
+    let umax = disc_bounds(r);
+    std::array::from_fn(|v| {
+        std::array::from_fn(|k| {
+            let u = k as i32 - r;
+            if u.abs() <= umax[v] {
+                inside(v as i32)
+            } else {
+                0
+            }
+        })
+    })
 }
 
 /// The 256 BRIEF test pairs: i.i.d. isotropic Gaussian offsets with sigma `31/5` (Rublee et
