@@ -78,53 +78,54 @@ impl GrayImage {
 
     /// Bilinear resampling to `width x height` (pixel centres aligned, as OpenCV's
     /// `INTER_LINEAR`: source coordinate `(x + 0.5) * sx - 0.5`). Both sizes must be >= 1.
+    ///
+    /// Weights are in 1/256 (`w = round(256 * fraction)`); the output is
+    /// `(sum_ij src_ij wy_i wx_j + 2^15) >> 16`, exact in integers. Each output row is first
+    /// interpolated vertically over the whole source row (`u16`: at most 255 * 256; contiguous,
+    /// so it vectorises), then horizontally at the output columns.
     #[inline(always)]
     pub fn resize_bilinear(&self, width: usize, height: usize) -> GrayImage {
         let width = width.max(1);
         let height = height.max(1);
         let sx = self.width as f32 / width as f32;
         let sy = self.height as f32 / height as f32;
+        let sw = self.width;
         // Horizontal taps once per column: (left index, weight of the right neighbour in 1/256).
         let cols: Vec<(usize, u32)> = (0..width)
             .map(|x| {
                 let fx = ((x as f32 + 0.5) * sx - 0.5).max(0.0);
-                let x0 = (fx.floor() as usize).min(self.width - 1);
+                let x0 = (fx.floor() as usize).min(sw - 1);
                 let w = ((fx - x0 as f32) * 256.0).round() as u32;
                 (x0, w.min(256))
             })
             .collect();
+        let x0s: Vec<u32> = cols.iter().map(|c| c.0 as u32).collect();
+        let wxs: Vec<u32> = cols.iter().map(|c| c.1).collect();
+        let (mut ga, mut gb) = (vec![0u16; width], vec![0u16; width]);
         let mut out = vec![0u8; width * height];
-        // Horizontally interpolated source rows, each computed once: a downscale by less than
-        // 2 reads every source row for about two output rows. `rows[k]` holds source row
-        // `tags[k]`.
-        let mut rows = [vec![0u32; width], vec![0u32; width]];
-        let mut tags = [usize::MAX; 2];
-        let sw = self.width;
-        let hrow = |src: &[u8], dst: &mut [u32]| {
-            for (d, &(x0, wx)) in dst.iter_mut().zip(&cols) {
-                let x1 = (x0 + 1).min(sw - 1);
-                *d = src[x0] as u32 * (256 - wx) + src[x1] as u32 * wx;
-            }
-        };
+        // The vertically interpolated row, with the last column repeated once so that the right
+        // neighbour `x0 + 1` of the last column is the column itself (border replicated).
+        let mut vrow = vec![0u16; sw + 1];
         for y in 0..height {
             let fy = ((y as f32 + 0.5) * sy - 0.5).max(0.0);
             let y0 = (fy.floor() as usize).min(self.height - 1);
             let y1 = (y0 + 1).min(self.height - 1);
-            let wy = (((fy - y0 as f32) * 256.0).round() as u32).min(256);
-            for want in [y0, y1] {
-                if !tags.contains(&want) {
-                    // Replace the row that is not the other one needed now.
-                    let k = if tags[0] == y0 || tags[0] == y1 { 1 } else { 0 };
-                    hrow(&self.data[want * sw..(want + 1) * sw], &mut rows[k]);
-                    tags[k] = want;
-                }
+            let wy = (((fy - y0 as f32) * 256.0).round() as u16).min(256);
+            let r0 = &self.data[y0 * sw..(y0 + 1) * sw];
+            let r1 = &self.data[y1 * sw..(y1 + 1) * sw];
+            for ((v, &a), &b) in vrow[..sw].iter_mut().zip(r0).zip(r1) {
+                *v = a as u16 * (256 - wy) + b as u16 * wy;
             }
-            let k0 = if tags[0] == y0 { 0 } else { 1 };
-            let k1 = if tags[k0 ^ 1] == y1 { k0 ^ 1 } else { k0 };
-            let (row0, row1) = (&rows[k0], &rows[k1]);
+            vrow[sw] = vrow[sw - 1];
+            // Gather the two taps of every output column (scalar), then weigh them (vectorised).
+            for ((a, b), &x0) in ga.iter_mut().zip(gb.iter_mut()).zip(&x0s) {
+                *a = vrow[x0 as usize];
+                *b = vrow[x0 as usize + 1];
+            }
             let dst = &mut out[y * width..(y + 1) * width];
-            for ((d, &a), &b) in dst.iter_mut().zip(row0).zip(row1) {
-                *d = ((a * (256 - wy) + b * wy + (1 << 15)) >> 16) as u8;
+            for (((d, &a), &b), &wx) in dst.iter_mut().zip(&ga).zip(&gb).zip(&wxs) {
+                let (a, b) = (a as u32, b as u32);
+                *d = ((a * (256 - wx) + b * wx + (1 << 15)) >> 16) as u8;
             }
         }
         GrayImage {
@@ -136,44 +137,57 @@ impl GrayImage {
 
     /// 7x7 Gaussian blur with `sigma = 2` (separable, fixed-point weights summing to 2^8 per
     /// pass, borders replicated): the smoothing ORB applies before comparing BRIEF pairs.
+    ///
+    /// Exact integers: the horizontal pass (at most 255 * 256, `u16`) and the vertical one
+    /// (`u32`, rounded by `+ 2^15 >> 16`). The kernel is symmetric, so each pass adds the two
+    /// mirrored taps first (4 multiplications instead of 7), and the vertical pass streams over
+    /// a ring of 7 horizontally filtered rows (no full-size intermediate image).
     #[inline(always)]
     pub fn gaussian_blur_7(&self) -> GrayImage {
-        // Weights exp(-k^2 / 8), k = -3..3, scaled so they sum to 256.
         const K: [u32; 7] = GAUSS7;
         let (w, h) = (self.width, self.height);
         let clamp = |i: isize, n: usize| i.clamp(0, n as isize - 1) as usize;
-        // Horizontal pass into u32 rows (<= 255 * 256).
-        let mut tmp = vec![0u32; w * h];
+        let mut out = vec![0u8; w * h];
+        // ring[r % 8] holds the horizontal pass of row r.
+        let mut ring = vec![vec![0u16; w]; 8];
+        let mut done = 0usize; // rows 0..done are in the ring (the last 8 of them)
         for y in 0..h {
-            let src = &self.data[y * w..(y + 1) * w];
-            let dst = &mut tmp[y * w..(y + 1) * w];
-            if w > 6 {
-                // Tap by tap over slices (vectorises).
-                for (k, &kw) in K.iter().enumerate() {
-                    for (d, &v) in dst[3..w - 3].iter_mut().zip(&src[k..w - 6 + k]) {
-                        *d += v as u32 * kw;
+            let last = (y + 3).min(h - 1);
+            while done <= last {
+                let src = &self.data[done * w..(done + 1) * w];
+                let dst = &mut ring[done % 8][..];
+                if w > 6 {
+                    // Tap pairs over shifted slices (vectorises on 16-bit lanes).
+                    let n = w - 6;
+                    let inner = &mut dst[3..3 + n];
+                    for (d, &v) in inner.iter_mut().zip(&src[3..3 + n]) {
+                        *d = v as u16 * K[3] as u16;
+                    }
+                    for k in 0..3 {
+                        let (l, r) = (&src[k..k + n], &src[6 - k..6 - k + n]);
+                        for ((d, &a), &b) in inner.iter_mut().zip(l).zip(r) {
+                            *d += (a as u16 + b as u16) * K[k] as u16;
+                        }
                     }
                 }
-            }
-            for x in (0..w.min(3)).chain(w.saturating_sub(3).max(3.min(w))..w) {
-                dst[x] = (0..7)
-                    .map(|k| src[clamp(x as isize + k as isize - 3, w)] as u32 * K[k])
-                    .sum();
-            }
-        }
-        // Vertical pass, row by row (slices: the inner loop vectorises), <= 255 * 2^16.
-        let mut out = vec![0u8; w * h];
-        let mut acc = vec![0u32; w];
-        for y in 0..h {
-            acc.iter_mut().for_each(|a| *a = 1 << 15);
-            for (k, &kw) in K.iter().enumerate() {
-                let r = clamp(y as isize + k as isize - 3, h);
-                for (a, &v) in acc.iter_mut().zip(&tmp[r * w..(r + 1) * w]) {
-                    *a += v * kw;
+                for x in (0..w.min(3)).chain(w.saturating_sub(3).max(3.min(w))..w) {
+                    dst[x] = (0..7)
+                        .map(|k| src[clamp(x as isize + k as isize - 3, w)] as u32 * K[k])
+                        .sum::<u32>() as u16;
                 }
+                done += 1;
             }
-            for (d, &a) in out[y * w..(y + 1) * w].iter_mut().zip(&acc) {
-                *d = (a >> 16) as u8;
+            let t: [&[u16]; 7] =
+                std::array::from_fn(|k| &ring[clamp(y as isize + k as isize - 3, h) % 8][..w]);
+            let dst = &mut out[y * w..(y + 1) * w];
+            for (x, d) in dst.iter_mut().enumerate() {
+                let p = |k: usize| t[k][x] as u32;
+                let acc = (1 << 15)
+                    + (p(0) + p(6)) * K[0]
+                    + (p(1) + p(5)) * K[1]
+                    + (p(2) + p(4)) * K[2]
+                    + p(3) * K[3];
+                *d = (acc >> 16) as u8;
             }
         }
         GrayImage {

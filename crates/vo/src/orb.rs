@@ -361,7 +361,7 @@ impl OrbExtractor {
         let t = self.settings.fast_threshold;
         let mut row_cands = Vec::with_capacity(w);
         for y in y0..y1 {
-            fast_row(data, w, y, x0, x1, t, &offsets, &mut row_cands);
+            fast_row(data, w, y, (x0, x1), (x0, x1), t, &offsets, &mut row_cands);
             for &(x, s) in &row_cands {
                 score[y * w + x] = s;
                 cands.push((x, y));
@@ -378,7 +378,16 @@ impl OrbExtractor {
                     let (ya, yb) = (y0 + cy * cell, (y0 + (cy + 1) * cell).min(y1));
                     let (xa, xb) = (x0 + cx * cell, (x0 + (cx + 1) * cell).min(x1));
                     for y in ya..yb {
-                        fast_row(data, w, y, xa, xb, tmin, &offsets, &mut row_cands);
+                        fast_row(
+                            data,
+                            w,
+                            y,
+                            (xa, xb),
+                            (x0, x1),
+                            tmin,
+                            &offsets,
+                            &mut row_cands,
+                        );
                         for &(x, s) in &row_cands {
                             score[y * w + x] = s;
                             cands.push((x, y));
@@ -479,13 +488,19 @@ impl OrbExtractor {
             let ry = (px * sq + py * cq + 32768) >> 16;
             *o = c + ry * w + rx;
         }
-        let mut words = [0u64; 4];
-        for (i, ab) in idx.chunks_exact(2).enumerate() {
-            let a = data[ab[0] as usize];
-            let b = data[ab[1] as usize];
-            words[i / 64] |= ((a < b) as u64) << (i % 64);
+        // Eight tests per byte (constant shifts), bytes little-endian into the words: bit i
+        // lands in word i / 64 at position i % 64.
+        let mut bytes = [0u8; 32];
+        for (byte, ab) in bytes.iter_mut().zip(idx.chunks_exact(16)) {
+            let mut v = 0u8;
+            for j in 0..8 {
+                v |= ((data[ab[2 * j] as usize] < data[ab[2 * j + 1] as usize]) as u8) << j;
+            }
+            *byte = v;
         }
-        Descriptor(words)
+        Descriptor(std::array::from_fn(|k| {
+            u64::from_le_bytes(bytes[8 * k..8 * k + 8].try_into().expect("8 bytes"))
+        }))
     }
 }
 
@@ -508,59 +523,78 @@ fn fast_row(
     data: &[u8],
     w: usize,
     y: usize,
-    xa: usize,
-    xb: usize,
+    (xa, xb): (usize, usize),
+    (lo, hi): (usize, usize),
     t: u8,
     offsets: &[isize; 16],
     out: &mut Vec<(usize, u8)>,
 ) {
     out.clear();
-    let n = xb - xa;
-    let at = |dx: isize, dy: isize| -> &[u8] {
-        let s = ((y as isize + dy) * w as isize + xa as isize + dx) as usize;
-        &data[s..s + n]
-    };
-    let row = at(0, 0);
-    // The even circle positions 0, 2, ..., 14 (see `CIRCLE`), clockwise from the top.
-    let e: [&[u8]; 8] = [
-        at(0, -3),
-        at(2, -2),
-        at(3, 0),
-        at(2, 2),
-        at(0, 3),
-        at(-2, 2),
-        at(-3, 0),
-        at(-2, -2),
+    // The 64-pixel window starting at column `s`: the centre row and the 8 even circle
+    // positions 0, 2, ..., 14 (see `CIRCLE`), clockwise from the top.
+    const RING: [(isize, isize); 9] = [
+        (0, 0),
+        (0, -3),
+        (2, -2),
+        (3, 0),
+        (2, 2),
+        (0, 3),
+        (-2, 2),
+        (-3, 0),
+        (-2, -2),
     ];
+    let window = |s: usize| -> [&[u8; CHUNK]; 9] {
+        RING.map(|(dx, dy)| {
+            let i = ((y as isize + dy) * w as isize + s as isize + dx) as usize;
+            data[i..i + CHUNK].try_into().expect("a full window")
+        })
+    };
     const CHUNK: usize = 64;
-    let mut start = 0;
-    while start < n {
-        let end = (start + CHUNK).min(n);
-        let len = end - start;
-        let flags = if len == CHUNK {
-            let c: &[u8; CHUNK] = row[start..end].try_into().expect("a full chunk");
-            let ev: [&[u8; CHUNK]; 8] =
-                std::array::from_fn(|j| e[j][start..end].try_into().expect("a full chunk"));
-            even_test(c, ev, t)
+    let mut start = xa;
+    while start < xb {
+        let end = (start + CHUNK).min(xb);
+        // A full window inside the level's detection band `[lo, hi)` that covers
+        // `[start, end)` (pixels outside the segment are tested and dropped); a band narrower
+        // than 64 pixels (tiny levels only) is copied into a padded window.
+        let s = if start + CHUNK <= hi {
+            start
         } else {
-            // The tail chunk, padded (the padding's flags are dropped below).
-            let mut c = [0u8; CHUNK];
-            c[..len].copy_from_slice(&row[start..end]);
-            let mut ev = [[0u8; CHUNK]; 8];
-            for (dst, src) in ev.iter_mut().zip(&e) {
-                dst[..len].copy_from_slice(&src[start..end]);
-            }
-            even_test(&c, std::array::from_fn(|j| &ev[j]), t)
+            hi.saturating_sub(CHUNK)
         };
-        for (g, group) in flags[..len].chunks(8).enumerate() {
-            let mut bytes = [0u8; 8];
-            bytes[..group.len()].copy_from_slice(group);
+        let full = s >= lo && s + CHUNK <= hi;
+        let s = if full { s } else { start };
+        let flags = if full {
+            let win = window(s);
+            even_test(win[0], std::array::from_fn(|j| win[j + 1]), t)
+        } else {
+            let len = end - start;
+            let mut pad = [[0u8; CHUNK]; 9];
+            for (p, (dx, dy)) in pad.iter_mut().zip(RING) {
+                let i = ((y as isize + dy) * w as isize + s as isize + dx) as usize;
+                p[..len].copy_from_slice(&data[i..i + len]);
+            }
+            even_test(&pad[0], std::array::from_fn(|j| &pad[j + 1]), t)
+        };
+        // Window columns [k0, k1) are the segment's pixels [start, end).
+        let (k0, k1) = (start - s, end - s);
+        let keep = |b: usize| {
+            if b >= 8 {
+                u64::MAX
+            } else {
+                (1u64 << (8 * b)) - 1
+            }
+        };
+        for g in k0 / 8..k1.div_ceil(8) {
+            let bytes: [u8; 8] = flags[8 * g..8 * g + 8].try_into().expect("8 flags");
             let mut bits = u64::from_le_bytes(bytes);
+            if bits == 0 {
+                continue;
+            }
+            bits &= keep(k1 - 8 * g) & !keep(k0.saturating_sub(8 * g));
             while bits != 0 {
                 let byte = bits.trailing_zeros() / 8;
                 bits &= !(0xff << (8 * byte));
-                let k = g * 8 + byte as usize;
-                let x = xa + start + k;
+                let x = s + 8 * g + byte as usize;
                 if let Some(score) = corner_score(data, y * w + x, offsets, t) {
                     out.push((x, score));
                 }
