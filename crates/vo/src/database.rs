@@ -28,9 +28,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::descriptor::{
-    accept, two_nearest, two_nearest_among, unique_by_train, Descriptor, Match, MatchSettings,
-};
+use crate::descriptor::{accept, two_nearest, unique_by_train, Descriptor, Match, MatchSettings};
 use crate::error::{check_positive, VoError};
 use crate::image::GrayImage;
 use crate::orb::{Features, OrbExtractor, OrbSettings};
@@ -142,6 +140,12 @@ pub struct DatabaseFrame {
     pub thumbnail: Vec<f32>,
     /// Feature indices per vocabulary word.
     pub words: Vec<Vec<u32>>,
+    /// The descriptors grouped by word, contiguously: word `w`'s are
+    /// `word_descriptors[word_offsets[w]..word_offsets[w + 1]]`, in the order of `words[w]`
+    /// (a sequential scan instead of an indexed one when matching).
+    pub word_descriptors: Vec<Descriptor>,
+    /// Start of each word's descriptors in `word_descriptors` (one more than the words).
+    pub word_offsets: Vec<u32>,
     /// Keypoints detected before the depth checks.
     pub detected: usize,
 }
@@ -172,6 +176,10 @@ pub struct Database {
     settings: VoSettings,
     vocabulary: Vec<Descriptor>,
     frames: Vec<DatabaseFrame>,
+    /// The query extractor, built once (its test pattern takes a quarter of a million
+    /// instructions to draw).
+    #[serde(skip)]
+    extractor: std::sync::OnceLock<OrbExtractor>,
 }
 
 /// The block-mean thumbnail of `image` on a `cols x rows` grid, centred and normalised.
@@ -179,14 +187,21 @@ pub fn thumbnail(image: &GrayImage, cols: usize, rows: usize) -> Vec<f32> {
     let (w, h) = (image.width(), image.height());
     let mut sums = vec![0u64; cols * rows];
     let mut counts = vec![0u32; cols * rows];
-    let col_of: Vec<usize> = (0..w).map(|x| (x * cols / w).min(cols - 1)).collect();
+    // Column x belongs to block min(x cols / w, cols - 1): contiguous runs, summed as slices.
+    let mut bounds = vec![0usize; cols + 1];
+    for x in 0..w {
+        bounds[(x * cols / w).min(cols - 1) + 1] = x + 1;
+    }
+    for c in 1..=cols {
+        bounds[c] = bounds[c].max(bounds[c - 1]);
+    }
     for y in 0..h {
         let r = (y * rows / h).min(rows - 1);
         let row = &image.as_slice()[y * w..(y + 1) * w];
-        for (x, &v) in row.iter().enumerate() {
-            let i = r * cols + col_of[x];
-            sums[i] += v as u64;
-            counts[i] += 1;
+        for c in 0..cols {
+            let run = &row[bounds[c]..bounds[c + 1]];
+            sums[r * cols + c] += run.iter().map(|&v| v as u32).sum::<u32>() as u64;
+            counts[r * cols + c] += run.len() as u32;
         }
     }
     let mut t: Vec<f32> = sums
@@ -322,6 +337,8 @@ impl Database {
                     points,
                     thumbnail: thumbnail(f.image, settings.thumbnail[0], settings.thumbnail[1]),
                     words: Vec::new(),
+                    word_descriptors: Vec::new(),
+                    word_offsets: Vec::new(),
                     detected,
                 })
             })
@@ -346,6 +363,17 @@ impl Database {
             for (i, d) in f.features.descriptors.iter().enumerate() {
                 words[word_of(&vocabulary, d)].push(i as u32);
             }
+            f.word_offsets = std::iter::once(0)
+                .chain(words.iter().scan(0u32, |n, w| {
+                    *n += w.len() as u32;
+                    Some(*n)
+                }))
+                .collect();
+            f.word_descriptors = words
+                .iter()
+                .flatten()
+                .map(|&i| f.features.descriptors[i as usize])
+                .collect();
             f.words = words;
         });
         Ok(Database {
@@ -355,6 +383,7 @@ impl Database {
             settings,
             vocabulary,
             frames: db_frames,
+            extractor: std::sync::OnceLock::new(),
         })
     }
 
@@ -403,11 +432,12 @@ impl Database {
         let f = &self.frames[frame];
         let mut out = Vec::new();
         for (qi, (d, &w)) in query.descriptors.iter().zip(query_words).enumerate() {
-            let t = two_nearest_among(d, &f.features.descriptors, &f.words[w]);
+            let (a, b) = (f.word_offsets[w] as usize, f.word_offsets[w + 1] as usize);
+            let t = two_nearest(d, &f.word_descriptors[a..b]);
             if accept(&t, &self.settings.matching) {
                 out.push(Match {
                     query: qi,
-                    train: t.index,
+                    train: f.words[w][t.index] as usize,
                     distance: t.best,
                 });
             }
@@ -424,7 +454,14 @@ impl Database {
                 got: image.width() * image.height(),
             });
         }
-        let features = self.extractor()?.extract(image)?;
+        let features = match self.extractor.get() {
+            Some(ex) => ex,
+            None => {
+                let ex = self.extractor()?;
+                self.extractor.get_or_init(|| ex)
+            }
+        }
+        .extract(image)?;
         let thumb = thumbnail(
             image,
             self.settings.thumbnail[0],

@@ -49,23 +49,47 @@ fn two_nearest_generic<I: Iterator<Item = (usize, Descriptor)>>(
         best: u32::MAX,
         second: u32::MAX,
     };
+    // Branch-free update (the outcome of `dist < best` is unpredictable): a new best pushes
+    // the old best to second, otherwise `dist` may improve the second,
+    // i.e. `second = min(second, max(best, dist))`; strict `<` keeps the first index on ties.
     for (i, d) in it {
         let dist = q.distance(&d);
+        r.second = r.second.min(r.best.max(dist));
         if dist < r.best {
-            r.second = r.best;
-            r.best = dist;
             r.index = i;
-        } else if dist < r.second {
-            r.second = dist;
         }
+        r.best = r.best.min(dist);
     }
     r
+}
+
+/// [`two_nearest_generic`] over a contiguous slice, with the query's words and the running
+/// minima in registers (the hot loop of matching).
+#[inline(always)]
+fn two_nearest_slice(q: &Descriptor, set: &[Descriptor]) -> TwoNearest {
+    let [q0, q1, q2, q3] = q.0;
+    let (mut best, mut second, mut index) = (u32::MAX, u32::MAX, usize::MAX);
+    for (i, d) in set.iter().enumerate() {
+        let [d0, d1, d2, d3] = d.0;
+        let dist = (q0 ^ d0).count_ones()
+            + (q1 ^ d1).count_ones()
+            + (q2 ^ d2).count_ones()
+            + (q3 ^ d3).count_ones();
+        second = second.min(best.max(dist));
+        index = if dist < best { i } else { index };
+        best = best.min(dist);
+    }
+    TwoNearest {
+        index,
+        best,
+        second,
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "popcnt")]
 fn two_nearest_popcnt(q: &Descriptor, set: &[Descriptor]) -> TwoNearest {
-    two_nearest_generic(q, set.iter().copied().enumerate())
+    two_nearest_slice(q, set)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -84,7 +108,7 @@ pub fn two_nearest(q: &Descriptor, set: &[Descriptor]) -> TwoNearest {
             return unsafe { two_nearest_popcnt(q, set) };
         }
     }
-    two_nearest_generic(q, set.iter().copied().enumerate())
+    two_nearest_slice(q, set)
 }
 
 /// The two nearest descriptors of `q` among `set[i]` for `i` in `idx` (indices into `set`,

@@ -101,11 +101,13 @@ impl GrayImage {
             .collect();
         let x0s: Vec<u32> = cols.iter().map(|c| c.0 as u32).collect();
         let wxs: Vec<u32> = cols.iter().map(|c| c.1).collect();
-        let (mut ga, mut gb) = (vec![0u16; width], vec![0u16; width]);
         let mut out = vec![0u8; width * height];
-        // The vertically interpolated row, with the last column repeated once so that the right
-        // neighbour `x0 + 1` of the last column is the column itself (border replicated).
+        // The vertically interpolated row, `vrow[x] | vrow[x + 1] << 16` (both taps of a column
+        // in one load; the right neighbour of the last column is the column itself: border
+        // replicated), and the gathered taps per output column.
         let mut vrow = vec![0u16; sw + 1];
+        let mut pairs = vec![0u32; sw];
+        let mut taps = vec![0u32; width];
         for y in 0..height {
             let fy = ((y as f32 + 0.5) * sy - 0.5).max(0.0);
             let y0 = (fy.floor() as usize).min(self.height - 1);
@@ -117,14 +119,16 @@ impl GrayImage {
                 *v = a as u16 * (256 - wy) + b as u16 * wy;
             }
             vrow[sw] = vrow[sw - 1];
-            // Gather the two taps of every output column (scalar), then weigh them (vectorised).
-            for ((a, b), &x0) in ga.iter_mut().zip(gb.iter_mut()).zip(&x0s) {
-                *a = vrow[x0 as usize];
-                *b = vrow[x0 as usize + 1];
+            for ((p, &a), &b) in pairs.iter_mut().zip(&vrow[..sw]).zip(&vrow[1..]) {
+                *p = a as u32 | (b as u32) << 16;
+            }
+            // Gather (scalar), then weigh (vectorised).
+            for (t, &x0) in taps.iter_mut().zip(&x0s) {
+                *t = pairs[x0 as usize];
             }
             let dst = &mut out[y * width..(y + 1) * width];
-            for (((d, &a), &b), &wx) in dst.iter_mut().zip(&ga).zip(&gb).zip(&wxs) {
-                let (a, b) = (a as u32, b as u32);
+            for ((d, &t), &wx) in dst.iter_mut().zip(&taps).zip(&wxs) {
+                let (a, b) = (t & 0xffff, t >> 16);
                 *d = ((a * (256 - wx) + b * wx + (1 << 15)) >> 16) as u8;
             }
         }
@@ -177,16 +181,23 @@ impl GrayImage {
                 }
                 done += 1;
             }
-            let t: [&[u16]; 7] =
-                std::array::from_fn(|k| &ring[clamp(y as isize + k as isize - 3, h) % 8][..w]);
+            let r = |k: usize| &ring[clamp(y as isize + k as isize - 3, h) % 8][..w];
+            let (t0, t1, t2, t3, t4, t5, t6) = (r(0), r(1), r(2), r(3), r(4), r(5), r(6));
             let dst = &mut out[y * w..(y + 1) * w];
-            for (x, d) in dst.iter_mut().enumerate() {
-                let p = |k: usize| t[k][x] as u32;
+            // Mirrored pairs first (zipped slices: no bounds checks, vectorises).
+            let pairs = t0
+                .iter()
+                .zip(t6)
+                .zip(t1.iter().zip(t5))
+                .zip(t2.iter().zip(t4));
+            for ((d, &c), (((&a0, &a6), (&a1, &a5)), (&a2, &a4))) in
+                dst.iter_mut().zip(t3).zip(pairs)
+            {
                 let acc = (1 << 15)
-                    + (p(0) + p(6)) * K[0]
-                    + (p(1) + p(5)) * K[1]
-                    + (p(2) + p(4)) * K[2]
-                    + p(3) * K[3];
+                    + (a0 as u32 + a6 as u32) * K[0]
+                    + (a1 as u32 + a5 as u32) * K[1]
+                    + (a2 as u32 + a4 as u32) * K[2]
+                    + c as u32 * K[3];
                 *d = (acc >> 16) as u8;
             }
         }

@@ -370,13 +370,25 @@ impl OrbExtractor {
         }
         let tmin = self.settings.fast_min_threshold;
         if tmin < t {
+            // Runs of consecutive cells without a corner are scanned row by row in one pass
+            // each (fewer, longer rows); the candidates are then appended cell by cell, each
+            // cell's in raster order, as a scan cell by cell would give them.
+            let mut per_cell: Vec<Vec<(usize, usize)>> = Vec::new();
             for cy in 0..ncy {
-                for cx in 0..ncx {
+                let (ya, yb) = (y0 + cy * cell, (y0 + (cy + 1) * cell).min(y1));
+                let mut cx = 0;
+                while cx < ncx {
                     if cell_has[cy * ncx + cx] {
+                        cx += 1;
                         continue;
                     }
-                    let (ya, yb) = (y0 + cy * cell, (y0 + (cy + 1) * cell).min(y1));
-                    let (xa, xb) = (x0 + cx * cell, (x0 + (cx + 1) * cell).min(x1));
+                    let first = cx;
+                    while cx < ncx && !cell_has[cy * ncx + cx] {
+                        cx += 1;
+                    }
+                    let (xa, xb) = (x0 + first * cell, (x0 + cx * cell).min(x1));
+                    per_cell.resize_with(cx - first, Vec::new);
+                    per_cell.iter_mut().for_each(Vec::clear);
                     for y in ya..yb {
                         fast_row(
                             data,
@@ -390,8 +402,11 @@ impl OrbExtractor {
                         );
                         for &(x, s) in &row_cands {
                             score[y * w + x] = s;
-                            cands.push((x, y));
+                            per_cell[(x - xa) / cell].push((x, y));
                         }
+                    }
+                    for c in &per_cell[..cx - first] {
+                        cands.extend_from_slice(c);
                     }
                 }
             }
@@ -660,7 +675,7 @@ fn corner_score(data: &[u8], p: usize, offsets: &[isize; 16], t: u8) -> Option<u
 
 /// Keeps `n` corners spread over a `w x h` level: about `n` square buckets, the strongest of
 /// every bucket first, then the second strongest, ... (ties by position, deterministic).
-fn distribute(mut corners: Vec<Corner>, w: usize, h: usize, n: usize) -> Vec<Corner> {
+fn distribute(corners: Vec<Corner>, w: usize, h: usize, n: usize) -> Vec<Corner> {
     if corners.len() <= n {
         return corners;
     }
@@ -675,31 +690,31 @@ fn distribute(mut corners: Vec<Corner>, w: usize, h: usize, n: usize) -> Vec<Cor
         let by = (((c.y as usize - EDGE_THRESHOLD) as f64) / side) as usize;
         by * nbx + bx.min(nbx - 1)
     };
-    // Sort by (bucket, score desc, y, x); the rank inside the bucket follows.
-    corners.sort_by(|a, b| {
-        bucket(a)
-            .cmp(&bucket(b))
-            .then(b.score.cmp(&a.score))
-            .then(a.y.cmp(&b.y))
-            .then(a.x.cmp(&b.x))
-    });
-    let mut ranked: Vec<(u32, u8, Corner)> = Vec::with_capacity(corners.len());
-    let mut prev = usize::MAX;
-    let mut rank = 0u32;
-    for c in corners {
-        let b = bucket(&c);
+    // Sort by (bucket, score desc, y, x), packed into one u64 key per corner (unique, since
+    // positions are): the rank inside the bucket follows; then by (rank, score desc, y, x).
+    let low = |c: &Corner| ((255 - c.score) as u64) << 32 | (c.y as u64) << 16 | c.x as u64;
+    let mut keys: Vec<u64> = corners
+        .iter()
+        .map(|c| (bucket(c) as u64) << 40 | low(c))
+        .collect();
+    keys.sort_unstable();
+    let mut prev = u64::MAX;
+    let mut rank = 0u64;
+    for k in keys.iter_mut() {
+        let b = *k >> 40;
         rank = if b == prev { rank + 1 } else { 0 };
         prev = b;
-        ranked.push((rank, c.score, c));
+        *k = rank << 40 | (*k & ((1 << 40) - 1));
     }
-    ranked.sort_by(|a, b| {
-        a.0.cmp(&b.0)
-            .then(b.1.cmp(&a.1))
-            .then(a.2.y.cmp(&b.2.y))
-            .then(a.2.x.cmp(&b.2.x))
-    });
-    ranked.truncate(n);
-    ranked.into_iter().map(|r| r.2).collect()
+    keys.sort_unstable();
+    keys.truncate(n);
+    keys.into_iter()
+        .map(|k| Corner {
+            x: (k & 0xffff) as u16,
+            y: ((k >> 16) & 0xffff) as u16,
+            score: 255 - ((k >> 32) & 0xff) as u8,
+        })
+        .collect()
 }
 
 /// Half-widths of the disc of radius `r` per row offset (symmetric in both axes).
