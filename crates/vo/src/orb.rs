@@ -46,6 +46,13 @@ pub const EDGE_THRESHOLD: usize = 19;
 /// Radius of the orientation disc.
 const HALF_PATCH: i32 = 15;
 
+/// Radius of the neighbourhood the steered BRIEF pattern reaches (`13 sqrt 2`, rounded down).
+const PATCH_RADIUS: usize = 18;
+/// Row stride of the copied BRIEF neighbourhood.
+const PATCH_STRIDE: usize = 40;
+/// Size of the BRIEF scratch patch (a power of two >= 37 rows * 40).
+const PATCH_LEN: usize = 2048;
+
 /// ORB settings (defaults: the values of the authors' follow-up code, ORB-SLAM's pyramid).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -314,6 +321,7 @@ impl OrbExtractor {
         let pyramid = self.pyramid(image);
         let per_level = self.settings.features_per_level();
         let mut out = Features::default();
+        let mut patch = [0u8; PATCH_LEN];
         for (level, img) in pyramid.iter().enumerate() {
             let corners = self.detect_level(img);
             let kept = distribute(corners, img.width(), img.height(), per_level[level]);
@@ -327,7 +335,7 @@ impl OrbExtractor {
             let sy = image.height() as f32 / img.height() as f32;
             for c in kept {
                 let angle = self.intensity_centroid_angle(img, c.x, c.y);
-                let d = self.describe(&blurred, c.x, c.y, angle);
+                let d = self.describe(&blurred, c.x, c.y, angle, &mut patch);
                 out.keypoints.push(Keypoint {
                     x: (c.x as f32 + 0.5) * sx - 0.5,
                     y: (c.y as f32 + 0.5) * sy - 0.5,
@@ -484,12 +492,32 @@ impl OrbExtractor {
         (m01 as f32).atan2(m10 as f32)
     }
 
-    /// Steered BRIEF at `(x, y)` of the smoothed level.
+    /// Steered BRIEF at `(x, y)` of the smoothed level. `patch` is scratch space for the
+    /// keypoint's 37 x 37 neighbourhood (rows at a stride of [`PATCH_STRIDE`]).
     #[inline(always)]
-    fn describe(&self, blurred: &GrayImage, x: u16, y: u16, angle: f32) -> Descriptor {
-        let w = blurred.width() as i32;
+    fn describe(
+        &self,
+        blurred: &GrayImage,
+        x: u16,
+        y: u16,
+        angle: f32,
+        patch: &mut [u8; PATCH_LEN],
+    ) -> Descriptor {
+        let w = blurred.width();
         let data = blurred.as_slice();
-        let c = y as i32 * w + x as i32;
+        // The rotated pattern stays within 18 pixels of the keypoint (|p| <= 13 sqrt 2 < 18.4,
+        // rounded), and the keypoint is EDGE_THRESHOLD = 19 pixels inside the level: copy the
+        // 37 x 37 neighbourhood, so that the 512 look-ups below index a fixed-size array (a
+        // mask instead of a bounds check).
+        const R: usize = PATCH_RADIUS;
+        for (r, row) in patch
+            .chunks_exact_mut(PATCH_STRIDE)
+            .take(2 * R + 1)
+            .enumerate()
+        {
+            let s = (y as usize + r - R) * w + x as usize - R;
+            row[..2 * R + 1].copy_from_slice(&data[s..s + 2 * R + 1]);
+        }
         let (sn, cs) = angle.sin_cos();
         // The 512 rotated offsets in one pass over the pattern's coordinates (structure of
         // arrays, integer arithmetic: the rotation vectorises). Fixed point with 16 fraction
@@ -497,19 +525,22 @@ impl OrbExtractor {
         // `C = round(2^16 cos)`; the rotated offset is within 1/2^12 of the exact one, so
         // it rounds differently only within that distance of a half-pixel.
         let (cq, sq) = ((cs * 65536.0).round() as i32, (sn * 65536.0).round() as i32);
+        let centre = (R * PATCH_STRIDE + R) as i32;
         let mut idx = [0i32; 512];
         for ((o, &px), &py) in idx.iter_mut().zip(&self.pattern_x).zip(&self.pattern_y) {
             let rx = (px * cq - py * sq + 32768) >> 16;
             let ry = (px * sq + py * cq + 32768) >> 16;
-            *o = c + ry * w + rx;
+            *o = centre + ry * PATCH_STRIDE as i32 + rx;
         }
         // Eight tests per byte (constant shifts), bytes little-endian into the words: bit i
-        // lands in word i / 64 at position i % 64.
+        // lands in word i / 64 at position i % 64. Offsets are in [0, 37 * 40), so the mask
+        // changes none of them.
+        let at = |o: i32| patch[o as usize & (PATCH_LEN - 1)];
         let mut bytes = [0u8; 32];
         for (byte, ab) in bytes.iter_mut().zip(idx.chunks_exact(16)) {
             let mut v = 0u8;
             for j in 0..8 {
-                v |= ((data[ab[2 * j] as usize] < data[ab[2 * j + 1] as usize]) as u8) << j;
+                v |= ((at(ab[2 * j]) < at(ab[2 * j + 1])) as u8) << j;
             }
             *byte = v;
         }
