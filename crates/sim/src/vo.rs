@@ -71,13 +71,26 @@ pub(crate) fn percentile(sorted: &[f64], q: f64) -> Option<f64> {
     Some(sorted[i])
 }
 
-/// CPU time of the calling thread in seconds (Linux: `/proc/thread-self/schedstat`, in
-/// nanoseconds; `None` elsewhere). Used next to wall time because the benchmark machine is
-/// shared: wall time then measures the other jobs too.
+/// CPU time of the calling thread in seconds (`clock_gettime(CLOCK_THREAD_CPUTIME_ID)`,
+/// nanosecond resolution; `None` where it is unavailable). Used next to wall time because the
+/// benchmark machine is shared: wall time then measures the other jobs too. (The scheduler
+/// statistics of `/proc/thread-self/schedstat`, used before, are updated only at scheduler
+/// ticks, too coarse for a millisecond query.)
 pub fn thread_cpu_seconds() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    let ns: f64 = s.split_whitespace().next()?.parse().ok()?;
-    Some(ns * 1e-9)
+    #[cfg(unix)]
+    {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: clock_gettime writes one timespec into `ts`, a valid, exclusively borrowed
+        // local; the clock id is a constant the platform defines.
+        let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+        if rc == 0 {
+            return Some(ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9);
+        }
+    }
+    None
 }
 
 /// `sightline bench --vo` settings.
@@ -107,7 +120,7 @@ pub struct VoBenchRow {
     pub height: u32,
     /// Median wall time of one localisation (ORB + candidates + matching + PnP), one thread (ms).
     pub query_ms_median: f64,
-    /// Median thread CPU time of one localisation (ms; Linux, else = wall).
+    /// Median thread CPU time of one localisation (ms; `clock_gettime` thread CPU clock; = wall where it is unavailable).
     pub query_cpu_ms_median: f64,
     /// Median wall time of the ORB extraction alone, one thread (ms).
     pub features_ms_median: f64,
