@@ -28,7 +28,9 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::descriptor::{accept, two_nearest, unique_by_train, Descriptor, Match, MatchSettings};
+use crate::descriptor::{
+    accept, two_nearest, two_nearest_columns, unique_by_train, Descriptor, Match, MatchSettings,
+};
 use crate::error::{check_positive, VoError};
 use crate::image::GrayImage;
 use crate::orb::{Features, OrbExtractor, OrbSettings};
@@ -140,11 +142,12 @@ pub struct DatabaseFrame {
     pub thumbnail: Vec<f32>,
     /// Feature indices per vocabulary word.
     pub words: Vec<Vec<u32>>,
-    /// The descriptors grouped by word, contiguously: word `w`'s are
-    /// `word_descriptors[word_offsets[w]..word_offsets[w + 1]]`, in the order of `words[w]`
-    /// (a sequential scan instead of an indexed one when matching).
-    pub word_descriptors: Vec<Descriptor>,
-    /// Start of each word's descriptors in `word_descriptors` (one more than the words).
+    /// The descriptors grouped by word, contiguously and by columns: word `k` (of the four
+    /// 64-bit words) of the `j`-th descriptor of vocabulary word `w` is
+    /// `word_columns[k][word_offsets[w] + j]`, in the order of `words[w]` (matching scans them
+    /// sequentially, 8 at a time).
+    pub word_columns: [Vec<u64>; 4],
+    /// Start of each word's descriptors in `word_columns` (one more than the words).
     pub word_offsets: Vec<u32>,
     /// Keypoints detected before the depth checks.
     pub detected: usize,
@@ -337,7 +340,7 @@ impl Database {
                     points,
                     thumbnail: thumbnail(f.image, settings.thumbnail[0], settings.thumbnail[1]),
                     words: Vec::new(),
-                    word_descriptors: Vec::new(),
+                    word_columns: Default::default(),
                     word_offsets: Vec::new(),
                     detected,
                 })
@@ -369,11 +372,13 @@ impl Database {
                     Some(*n)
                 }))
                 .collect();
-            f.word_descriptors = words
-                .iter()
-                .flatten()
-                .map(|&i| f.features.descriptors[i as usize])
-                .collect();
+            f.word_columns = std::array::from_fn(|k| {
+                words
+                    .iter()
+                    .flatten()
+                    .map(|&i| f.features.descriptors[i as usize].0[k])
+                    .collect()
+            });
             f.words = words;
         });
         Ok(Database {
@@ -433,7 +438,7 @@ impl Database {
         let mut out = Vec::new();
         for (qi, (d, &w)) in query.descriptors.iter().zip(query_words).enumerate() {
             let (a, b) = (f.word_offsets[w] as usize, f.word_offsets[w + 1] as usize);
-            let t = two_nearest(d, &f.word_descriptors[a..b]);
+            let t = two_nearest_columns(d, std::array::from_fn(|k| &f.word_columns[k][a..b]));
             if accept(&t, &self.settings.matching) {
                 out.push(Match {
                     query: qi,

@@ -98,6 +98,106 @@ fn two_nearest_indexed_popcnt(q: &Descriptor, set: &[Descriptor], idx: &[u32]) -
     two_nearest_generic(q, idx.iter().map(|&i| (i as usize, set[i as usize])))
 }
 
+/// Lanes of [`two_nearest_columns`]: descriptors processed 8 at a time.
+const LANES: usize = 8;
+
+/// [`two_nearest`] over a set stored by columns (`cols[k][i]` is word `k` of descriptor `i`):
+/// the distances of 8 descriptors at once (vectorised popcounts), each of 8 lanes keeping its
+/// own best, second and first index, merged at the end. The result equals the sequential
+/// scan's: the overall best is the smallest lane best (ties: the lowest index), the second is
+/// the smallest of the chosen lane's second and the other lanes' bests.
+#[inline(always)]
+fn two_nearest_columns_impl(q: &Descriptor, cols: [&[u64]; 4]) -> TwoNearest {
+    let n = cols[0].len();
+    let [q0, q1, q2, q3] = q.0;
+    let mut best = [u32::MAX; LANES];
+    let mut second = [u32::MAX; LANES];
+    let mut index = [u32::MAX; LANES];
+    let full = n / LANES * LANES;
+    let mut s = 0;
+    while s < full {
+        let c: [&[u64; LANES]; 4] =
+            std::array::from_fn(|k| cols[k][s..s + LANES].try_into().expect("a full block"));
+        let mut d = [0u32; LANES];
+        for (l, dl) in d.iter_mut().enumerate() {
+            *dl = (q0 ^ c[0][l]).count_ones()
+                + (q1 ^ c[1][l]).count_ones()
+                + (q2 ^ c[2][l]).count_ones()
+                + (q3 ^ c[3][l]).count_ones();
+        }
+        for l in 0..LANES {
+            second[l] = second[l].min(best[l].max(d[l]));
+            index[l] = if d[l] < best[l] {
+                (s + l) as u32
+            } else {
+                index[l]
+            };
+            best[l] = best[l].min(d[l]);
+        }
+        s += LANES;
+    }
+    for i in full..n {
+        let l = i - full;
+        let d = (q0 ^ cols[0][i]).count_ones()
+            + (q1 ^ cols[1][i]).count_ones()
+            + (q2 ^ cols[2][i]).count_ones()
+            + (q3 ^ cols[3][i]).count_ones();
+        second[l] = second[l].min(best[l].max(d));
+        if d < best[l] {
+            index[l] = i as u32;
+        }
+        best[l] = best[l].min(d);
+    }
+    // Merge: lane `k` holds the overall best with the lowest index.
+    let mut k = 0;
+    for l in 1..LANES {
+        if (best[l], index[l]) < (best[k], index[k]) {
+            k = l;
+        }
+    }
+    if best[k] == u32::MAX {
+        return TwoNearest {
+            index: usize::MAX,
+            best: u32::MAX,
+            second: u32::MAX,
+        };
+    }
+    let mut sec = second[k];
+    for l in (0..LANES).filter(|&l| l != k) {
+        sec = sec.min(best[l]);
+    }
+    TwoNearest {
+        index: index[k] as usize,
+        best: best[k],
+        second: sec,
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,popcnt")]
+fn two_nearest_columns_avx2(q: &Descriptor, cols: [&[u64]; 4]) -> TwoNearest {
+    two_nearest_columns_impl(q, cols)
+}
+
+/// The two nearest descriptors of `q` in a set stored by columns: `cols[k][i]` is word `k` of
+/// descriptor `i` (all four of the same length). Same result as [`two_nearest`] on the
+/// descriptors `i = 0, 1, ...` (ties: the lowest index wins).
+pub fn two_nearest_columns(q: &Descriptor, cols: [&[u64]; 4]) -> TwoNearest {
+    let n = cols[0].len();
+    let cols = cols.map(|c| &c[..n]);
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("popcnt")
+        {
+            // SAFETY: the CPU supports AVX2 and popcnt (checked just above), the only
+            // requirements of the target-feature function; it is otherwise ordinary safe code.
+            return unsafe { two_nearest_columns_avx2(q, cols) };
+        }
+    }
+    two_nearest_columns_impl(q, cols)
+}
+
 /// The two nearest descriptors of `q` in `set` (ties: the lowest index wins).
 pub fn two_nearest(q: &Descriptor, set: &[Descriptor]) -> TwoNearest {
     #[cfg(target_arch = "x86_64")]
@@ -238,6 +338,25 @@ mod tests {
             let mut e: Vec<(u32, usize)> = d.iter().copied().filter(|&(_, i)| i % 3 == 0).collect();
             e.sort();
             assert_eq!((ta.best, ta.index, ta.second), (e[0].0, e[0].1, e[1].0));
+        }
+    }
+
+    #[test]
+    fn column_layout_gives_the_sequential_result() {
+        // Sets of every length 0..40 (full blocks, tails, empty), with many equal distances
+        // (descriptors drawn from 6 values) so that the tie rules are exercised.
+        let pool = random_set(6, 7);
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        for n in 0..40 {
+            let set: Vec<Descriptor> = (0..n).map(|_| pool[rng.random_range(0..6)]).collect();
+            let cols: [Vec<u64>; 4] = std::array::from_fn(|k| set.iter().map(|d| d.0[k]).collect());
+            for q in pool.iter().chain(&random_set(3, n as u64)) {
+                let a = two_nearest(q, &set);
+                let b = two_nearest_columns(q, std::array::from_fn(|k| &cols[k][..]));
+                assert_eq!(a, b, "n = {n}");
+                let c = two_nearest_columns_impl(q, std::array::from_fn(|k| &cols[k][..]));
+                assert_eq!(a, c, "n = {n}");
+            }
         }
     }
 
