@@ -136,15 +136,20 @@ fn two_nearest_columns_impl(q: &Descriptor, cols: [&[u64]; 4]) -> TwoNearest {
         }
         s += LANES;
     }
-    for i in full..n {
-        let l = i - full;
-        let d = (q0 ^ cols[0][i]).count_ones()
-            + (q1 ^ cols[1][i]).count_ones()
-            + (q2 ^ cols[2][i]).count_ones()
-            + (q3 ^ cols[3][i]).count_ones();
+    // The tail (fewer than 8), one descriptor per lane.
+    let tail = cols[0][full..]
+        .iter()
+        .zip(&cols[1][full..])
+        .zip(&cols[2][full..])
+        .zip(&cols[3][full..]);
+    for (l, (((&a, &b), &c), &e)) in tail.enumerate() {
+        let d = (q0 ^ a).count_ones()
+            + (q1 ^ b).count_ones()
+            + (q2 ^ c).count_ones()
+            + (q3 ^ e).count_ones();
         second[l] = second[l].min(best[l].max(d));
         if d < best[l] {
-            index[l] = i as u32;
+            index[l] = (full + l) as u32;
         }
         best[l] = best[l].min(d);
     }
