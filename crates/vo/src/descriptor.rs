@@ -4,7 +4,10 @@
 //! The inner loop (best and second-best distance of one descriptor against many) is compiled
 //! twice: generically, and with the `popcnt` instruction enabled, chosen at run time. Without it
 //! `u64::count_ones` on the baseline x86-64 target is a dozen bit operations; with it one
-//! instruction, which makes brute-force matching about 3x faster.
+//! instruction, which makes brute-force matching about 3x faster. [`two_nearest_columns`]
+//! takes a set stored by columns and compares 8 descriptors at once (compiled with AVX2 where
+//! the CPU has it: vectorised popcounts), half the instructions of the sequential scan; the
+//! database stores its descriptors that way.
 
 use serde::{Deserialize, Serialize};
 

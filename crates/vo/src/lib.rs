@@ -8,7 +8,7 @@
 //! - [`orb`]: ORB as ORB-SLAM extracts it (8-level pyramid with scale 1.2, FAST-9 with a
 //!   per-cell fallback threshold 15 then 5, keypoints spread over every level, intensity-centroid
 //!   orientation, steered BRIEF with a fixed seeded 256-pair pattern).
-//! - [`descriptor`]: Hamming distance, two-nearest search (with `popcnt` when the CPU has it),
+//! - [`descriptor`]: Hamming distance, two-nearest search (`popcnt`, or AVX2 8 at a time),
 //!   ratio-test matching.
 //! - [`pnp`]: P3P in a seeded RANSAC, Levenberg-Marquardt on the inliers' reprojection error.
 //! - [`database`]: the posed image database (features and 3D landmarks from depth), candidate
@@ -26,10 +26,12 @@
 //! 2.3 s; its fallback threshold is applied to the whole level when it has fewer than 10
 //! corners, not per cell as ORB-SLAM does; it also pins `faer = 0.24.4` and needs Rust 1.89.
 //! `imageproc` 0.27 has FAST and an unsteered BRIEF but no pyramid, no steering and no
-//! distribution. ORB itself is a few hundred lines; written here (FAST row pass that the
-//! compiler vectorises, bisection score on candidates only, a fixed pattern), it takes about
-//! 30 ms of CPU for 3,500 features at 800 x 600 on one core of the loaded machine (`sightline
-//! bench --vo` reports wall and CPU time). The PnP solver
+//! distribution. ORB itself is a few hundred lines; written here (integer code on row slices
+//! that the compiler vectorises: a FAST pre-test on 4 consecutive even circle pixels, the score
+//! on survivors only, orientation moments on masked 32-pixel rows, a blur with mirrored taps
+//! streamed over 7 rows, BRIEF on a copied patch; a fixed pattern), it takes about 81 million
+//! instructions, about 8 ms of CPU, for 3,500 features at 800 x 600 on one core (`sightline
+//! bench --vo` reports wall and CPU time; `BENCHMARKS.md`). The PnP solver
 //! is written here too: the only maintained alternative is kornia's (f32, the same pin), and
 //! P3P + RANSAC + Levenberg-Marquardt is small and testable against closed-form poses.
 #![warn(missing_docs)]
