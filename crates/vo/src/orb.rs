@@ -46,6 +46,13 @@ pub const EDGE_THRESHOLD: usize = 19;
 /// Radius of the orientation disc.
 const HALF_PATCH: i32 = 15;
 
+/// Radius of the neighbourhood the steered BRIEF pattern reaches (`13 sqrt 2`, rounded down).
+const PATCH_RADIUS: usize = 18;
+/// Row stride of the copied BRIEF neighbourhood.
+const PATCH_STRIDE: usize = 40;
+/// Size of the BRIEF scratch patch (a power of two >= 37 rows * 40).
+const PATCH_LEN: usize = 2048;
+
 /// ORB settings (defaults: the values of the authors' follow-up code, ORB-SLAM's pyramid).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -195,8 +202,11 @@ pub struct OrbExtractor {
     pattern_x: Vec<i32>,
     /// Their y coordinates.
     pattern_y: Vec<i32>,
-    /// `umax[v]`: half-width of the orientation disc at row offset `v`.
-    umax: Vec<i32>,
+    /// `disc_mask[v][k]`: -1 (all bits) where column offset `u = k - 15` lies in the
+    /// orientation disc at row offset `v` (`|u| <= umax(v)`), else 0; `k` = 31 is outside.
+    disc_mask: [[i16; 32]; 16],
+    /// `disc_v[v][k]`: `v` inside the disc, else 0 (the `y` weight of `m01`).
+    disc_v: [[i16; 32]; 16],
 }
 
 /// The 16 offsets of the radius-3 Bresenham circle, clockwise from the top.
@@ -240,7 +250,8 @@ impl OrbExtractor {
             pattern_x: pts().map(|q| q.0 as i32).collect(),
             pattern_y: pts().map(|q| q.1 as i32).collect(),
             pattern,
-            umax: disc_bounds(HALF_PATCH),
+            disc_mask: disc_weights(HALF_PATCH, |_| -1),
+            disc_v: disc_weights(HALF_PATCH, |v| v as i16),
         })
     }
 
@@ -310,6 +321,7 @@ impl OrbExtractor {
         let pyramid = self.pyramid(image);
         let per_level = self.settings.features_per_level();
         let mut out = Features::default();
+        let mut patch = [0u8; PATCH_LEN];
         for (level, img) in pyramid.iter().enumerate() {
             let corners = self.detect_level(img);
             let kept = distribute(corners, img.width(), img.height(), per_level[level]);
@@ -323,7 +335,7 @@ impl OrbExtractor {
             let sy = image.height() as f32 / img.height() as f32;
             for c in kept {
                 let angle = self.intensity_centroid_angle(img, c.x, c.y);
-                let d = self.describe(&blurred, c.x, c.y, angle);
+                let d = self.describe(&blurred, c.x, c.y, angle, &mut patch);
                 out.keypoints.push(Keypoint {
                     x: (c.x as f32 + 0.5) * sx - 0.5,
                     y: (c.y as f32 + 0.5) * sy - 0.5,
@@ -357,7 +369,7 @@ impl OrbExtractor {
         let t = self.settings.fast_threshold;
         let mut row_cands = Vec::with_capacity(w);
         for y in y0..y1 {
-            fast_row(data, w, y, x0, x1, t, &offsets, &mut row_cands);
+            fast_row(data, w, y, (x0, x1), (x0, x1), t, &offsets, &mut row_cands);
             for &(x, s) in &row_cands {
                 score[y * w + x] = s;
                 cands.push((x, y));
@@ -366,19 +378,43 @@ impl OrbExtractor {
         }
         let tmin = self.settings.fast_min_threshold;
         if tmin < t {
+            // Runs of consecutive cells without a corner are scanned row by row in one pass
+            // each (fewer, longer rows); the candidates are then appended cell by cell, each
+            // cell's in raster order, as a scan cell by cell would give them.
+            let mut per_cell: Vec<Vec<(usize, usize)>> = Vec::new();
             for cy in 0..ncy {
-                for cx in 0..ncx {
+                let (ya, yb) = (y0 + cy * cell, (y0 + (cy + 1) * cell).min(y1));
+                let mut cx = 0;
+                while cx < ncx {
                     if cell_has[cy * ncx + cx] {
+                        cx += 1;
                         continue;
                     }
-                    let (ya, yb) = (y0 + cy * cell, (y0 + (cy + 1) * cell).min(y1));
-                    let (xa, xb) = (x0 + cx * cell, (x0 + (cx + 1) * cell).min(x1));
+                    let first = cx;
+                    while cx < ncx && !cell_has[cy * ncx + cx] {
+                        cx += 1;
+                    }
+                    let (xa, xb) = (x0 + first * cell, (x0 + cx * cell).min(x1));
+                    per_cell.resize_with(cx - first, Vec::new);
+                    per_cell.iter_mut().for_each(Vec::clear);
                     for y in ya..yb {
-                        fast_row(data, w, y, xa, xb, tmin, &offsets, &mut row_cands);
+                        fast_row(
+                            data,
+                            w,
+                            y,
+                            (xa, xb),
+                            (x0, x1),
+                            tmin,
+                            &offsets,
+                            &mut row_cands,
+                        );
                         for &(x, s) in &row_cands {
                             score[y * w + x] = s;
-                            cands.push((x, y));
+                            per_cell[(x - xa) / cell].push((x, y));
                         }
+                    }
+                    for c in &per_cell[..cx - first] {
+                        cands.extend_from_slice(c);
                     }
                 }
             }
@@ -414,45 +450,74 @@ impl OrbExtractor {
     }
 
     /// Intensity-centroid orientation at `(x, y)` of `img` (radians).
+    ///
+    /// Every disc row is read as 32 pixels (`u = -15..=16`) and masked, so the row loop has a
+    /// fixed length and vectorises on 16-bit lanes; the sums are exact integers:
+    /// `S_u = sum_v I(u, v)` over the disc's rows at column `u` (at most 31 * 255, fits
+    /// `i16`) and `T_u = sum_v v (I(u, v) - I(u, -v))` (at most 120 * 255), then
+    /// `m10 = sum_u u S_u`, `m01 = sum_u T_u` in `i32`.
     #[inline(always)]
     fn intensity_centroid_angle(&self, img: &GrayImage, x: u16, y: u16) -> f32 {
-        let w = img.width() as isize;
+        let w = img.width();
         let data = img.as_slice();
-        let c = y as isize * w + x as isize;
-        // i32 is exact: |m10|, |m01| <= 15 * 255 * 709 < 2^23. Rows as slices (bounds checked
-        // once per row, the inner sums vectorise).
-        let (mut m01, mut m10) = (0i32, 0i32);
-        let h = HALF_PATCH as isize;
-        let mid = &data[(c - h) as usize..=(c + h) as usize];
-        for (u, &p) in (-HALF_PATCH..=HALF_PATCH).zip(mid) {
-            m10 += u * p as i32;
+        let h = HALF_PATCH as usize;
+        // Columns x - 15 ..= x + 16: x + 16 < width - EDGE_THRESHOLD + 16 < width.
+        let base = y as usize * w + x as usize - h;
+        let mut s = [0i16; 32];
+        let mut t = [0i16; 32];
+        let mid: &[u8; 32] = data[base..base + 32].try_into().expect("32 pixels");
+        for ((sk, &p), &m) in s.iter_mut().zip(mid).zip(&self.disc_mask[0]) {
+            *sk = p as i16 & m;
         }
-        for v in 1..=HALF_PATCH {
-            let d = self.umax[v as usize];
-            let (lo_p, lo_m) = (
-                c + v as isize * w - d as isize,
-                c - v as isize * w - d as isize,
-            );
-            let n = (2 * d + 1) as usize;
-            let plus = &data[lo_p as usize..lo_p as usize + n];
-            let minus = &data[lo_m as usize..lo_m as usize + n];
-            let mut vsum = 0i32;
-            for ((u, &a), &b) in (-d..=d).zip(plus).zip(minus) {
-                let (a, b) = (a as i32, b as i32);
-                vsum += a - b;
-                m10 += u * (a + b);
+        for v in 1..=h {
+            let plus: &[u8; 32] = data[base + v * w..base + v * w + 32]
+                .try_into()
+                .expect("32 pixels");
+            let minus: &[u8; 32] = data[base - v * w..base - v * w + 32]
+                .try_into()
+                .expect("32 pixels");
+            let (mask, wv) = (&self.disc_mask[v], &self.disc_v[v]);
+            for k in 0..32 {
+                let (a, b) = (plus[k] as i16, minus[k] as i16);
+                s[k] += (a + b) & mask[k];
+                t[k] += (a - b) * wv[k];
             }
-            m01 += v * vsum;
+        }
+        let mut m10 = 0i32;
+        let mut m01 = 0i32;
+        for (k, (&sk, &tk)) in s.iter().zip(&t).enumerate() {
+            m10 += (k as i32 - HALF_PATCH) * sk as i32;
+            m01 += tk as i32;
         }
         (m01 as f32).atan2(m10 as f32)
     }
 
-    /// Steered BRIEF at `(x, y)` of the smoothed level.
+    /// Steered BRIEF at `(x, y)` of the smoothed level. `patch` is scratch space for the
+    /// keypoint's 37 x 37 neighbourhood (rows at a stride of [`PATCH_STRIDE`]).
     #[inline(always)]
-    fn describe(&self, blurred: &GrayImage, x: u16, y: u16, angle: f32) -> Descriptor {
-        let w = blurred.width() as i32;
+    fn describe(
+        &self,
+        blurred: &GrayImage,
+        x: u16,
+        y: u16,
+        angle: f32,
+        patch: &mut [u8; PATCH_LEN],
+    ) -> Descriptor {
+        let w = blurred.width();
         let data = blurred.as_slice();
-        let c = y as i32 * w + x as i32;
+        // The rotated pattern stays within 18 pixels of the keypoint (|p| <= 13 sqrt 2 < 18.4,
+        // rounded), and the keypoint is EDGE_THRESHOLD = 19 pixels inside the level: copy the
+        // 37 x 37 neighbourhood, so that the 512 look-ups below index a fixed-size array (a
+        // mask instead of a bounds check).
+        const R: usize = PATCH_RADIUS;
+        for (r, row) in patch
+            .chunks_exact_mut(PATCH_STRIDE)
+            .take(2 * R + 1)
+            .enumerate()
+        {
+            let s = (y as usize + r - R) * w + x as usize - R;
+            row[..2 * R + 1].copy_from_slice(&data[s..s + 2 * R + 1]);
+        }
         let (sn, cs) = angle.sin_cos();
         // The 512 rotated offsets in one pass over the pattern's coordinates (structure of
         // arrays, integer arithmetic: the rotation vectorises). Fixed point with 16 fraction
@@ -460,19 +525,28 @@ impl OrbExtractor {
         // `C = round(2^16 cos)`; the rotated offset is within 1/2^12 of the exact one, so
         // it rounds differently only within that distance of a half-pixel.
         let (cq, sq) = ((cs * 65536.0).round() as i32, (sn * 65536.0).round() as i32);
+        let centre = (R * PATCH_STRIDE + R) as i32;
         let mut idx = [0i32; 512];
         for ((o, &px), &py) in idx.iter_mut().zip(&self.pattern_x).zip(&self.pattern_y) {
             let rx = (px * cq - py * sq + 32768) >> 16;
             let ry = (px * sq + py * cq + 32768) >> 16;
-            *o = c + ry * w + rx;
+            *o = centre + ry * PATCH_STRIDE as i32 + rx;
         }
-        let mut words = [0u64; 4];
-        for (i, ab) in idx.chunks_exact(2).enumerate() {
-            let a = data[ab[0] as usize];
-            let b = data[ab[1] as usize];
-            words[i / 64] |= ((a < b) as u64) << (i % 64);
+        // Eight tests per byte (constant shifts), bytes little-endian into the words: bit i
+        // lands in word i / 64 at position i % 64. Offsets are in [0, 37 * 40), so the mask
+        // changes none of them.
+        let at = |o: i32| patch[o as usize & (PATCH_LEN - 1)];
+        let mut bytes = [0u8; 32];
+        for (byte, ab) in bytes.iter_mut().zip(idx.chunks_exact(16)) {
+            let mut v = 0u8;
+            for j in 0..8 {
+                v |= ((at(ab[2 * j]) < at(ab[2 * j + 1])) as u8) << j;
+            }
+            *byte = v;
         }
-        Descriptor(words)
+        Descriptor(std::array::from_fn(|k| {
+            u64::from_le_bytes(bytes[8 * k..8 * k + 8].try_into().expect("8 bytes"))
+        }))
     }
 }
 
@@ -483,58 +557,120 @@ struct Corner {
     score: u8,
 }
 
-/// Candidates of row `y` in `[xa, xb)`: pixels passing the compass test (at least 2 of the
-/// circle's pixels 0, 4, 8, 12 beyond the threshold on the same side, necessary for a 9-arc),
-/// then the full arc test. Written as plain slice arithmetic so the first pass vectorises.
+/// Candidates of row `y` in `[xa, xb)`: pixels passing the even-point test, then the full arc
+/// test. A 9-arc of the 16-pixel circle contains 4 or 5 consecutive even positions
+/// (`0, 2, ..., 14`), so a corner has 4 cyclically consecutive even pixels all beyond the
+/// threshold on the same side; testing that first is necessary, not sufficient, and discards
+/// most pixels with 8 row-slice comparisons per side. Written as plain slice arithmetic so the
+/// test vectorises; the survivors are found 8 flags at a time.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn fast_row(
     data: &[u8],
     w: usize,
     y: usize,
-    xa: usize,
-    xb: usize,
+    (xa, xb): (usize, usize),
+    (lo, hi): (usize, usize),
     t: u8,
     offsets: &[isize; 16],
     out: &mut Vec<(usize, u8)>,
 ) {
     out.clear();
-    let row = &data[y * w + xa..y * w + xb];
-    let up = &data[(y - 3) * w + xa..(y - 3) * w + xb];
-    let down = &data[(y + 3) * w + xa..(y + 3) * w + xb];
-    let left = &data[y * w + xa - 3..y * w + xb - 3];
-    let right = &data[y * w + xa + 3..y * w + xb + 3];
+    // The 64-pixel window starting at column `s`: the centre row and the 8 even circle
+    // positions 0, 2, ..., 14 (see `CIRCLE`), clockwise from the top.
+    const RING: [(isize, isize); 9] = [
+        (0, 0),
+        (0, -3),
+        (2, -2),
+        (3, 0),
+        (2, 2),
+        (0, 3),
+        (-2, 2),
+        (-3, 0),
+        (-2, -2),
+    ];
+    let window = |s: usize| -> [&[u8; CHUNK]; 9] {
+        RING.map(|(dx, dy)| {
+            let i = ((y as isize + dy) * w as isize + s as isize + dx) as usize;
+            data[i..i + CHUNK].try_into().expect("a full window")
+        })
+    };
     const CHUNK: usize = 64;
-    let n = row.len();
-    let mut start = 0;
-    while start < n {
-        let end = (start + CHUNK).min(n);
-        let mut flags = [0u8; CHUNK];
-        // Zipped sub-slices: no bounds checks in the loop, so it vectorises.
-        let lanes = row[start..end]
-            .iter()
-            .zip(&up[start..end])
-            .zip(&down[start..end])
-            .zip(&left[start..end])
-            .zip(&right[start..end]);
-        for (f, ((((&c, &u), &dn), &l), &r)) in flags.iter_mut().zip(lanes) {
-            let hi = c.saturating_add(t);
-            let lo = c.saturating_sub(t);
-            let b = (u > hi) as u8 + (dn > hi) as u8 + (l > hi) as u8 + (r > hi) as u8;
-            let d = (u < lo) as u8 + (dn < lo) as u8 + (l < lo) as u8 + (r < lo) as u8;
-            *f = ((b >= 2) | (d >= 2)) as u8;
-        }
-        for (k, &f) in flags[..end - start].iter().enumerate() {
-            if f != 0 {
-                let x = xa + start + k;
-                let p = y * w + x;
-                if let Some(score) = corner_score(data, p, offsets, t) {
+    let mut start = xa;
+    while start < xb {
+        let end = (start + CHUNK).min(xb);
+        // A full window inside the level's detection band `[lo, hi)` that covers
+        // `[start, end)` (pixels outside the segment are tested and dropped); a band narrower
+        // than 64 pixels (tiny levels only) is copied into a padded window.
+        let s = if start + CHUNK <= hi {
+            start
+        } else {
+            hi.saturating_sub(CHUNK)
+        };
+        let full = s >= lo && s + CHUNK <= hi;
+        let s = if full { s } else { start };
+        let flags = if full {
+            let win = window(s);
+            even_test(win[0], std::array::from_fn(|j| win[j + 1]), t)
+        } else {
+            let len = end - start;
+            let mut pad = [[0u8; CHUNK]; 9];
+            for (p, (dx, dy)) in pad.iter_mut().zip(RING) {
+                let i = ((y as isize + dy) * w as isize + s as isize + dx) as usize;
+                p[..len].copy_from_slice(&data[i..i + len]);
+            }
+            even_test(&pad[0], std::array::from_fn(|j| &pad[j + 1]), t)
+        };
+        // Window columns [k0, k1) are the segment's pixels [start, end).
+        let (k0, k1) = (start - s, end - s);
+        let keep = |b: usize| {
+            if b >= 8 {
+                u64::MAX
+            } else {
+                (1u64 << (8 * b)) - 1
+            }
+        };
+        for g in k0 / 8..k1.div_ceil(8) {
+            let bytes: [u8; 8] = flags[8 * g..8 * g + 8].try_into().expect("8 flags");
+            let mut bits = u64::from_le_bytes(bytes);
+            if bits == 0 {
+                continue;
+            }
+            bits &= keep(k1 - 8 * g) & !keep(k0.saturating_sub(8 * g));
+            while bits != 0 {
+                let byte = bits.trailing_zeros() / 8;
+                bits &= !(0xff << (8 * byte));
+                let x = s + 8 * g + byte as usize;
+                if let Some(score) = corner_score(data, y * w + x, offsets, t) {
                     out.push((x, score));
                 }
             }
         }
         start = end;
     }
+}
+
+/// The even-point test of [`fast_row`] on 64 pixels: flag `k` is non-zero when 4 cyclically
+/// consecutive of the even circle pixels `ev[0..8][k]` are all brighter than `c[k] + t` or all
+/// darker than `c[k] - t`. With saturating differences `ev - (c + t)` (positive iff brighter)
+/// and `(c - t) - ev` (positive iff darker), "all 4 positive" is "their minimum positive":
+/// minima of consecutive pairs, then of pairs of pairs, then the maximum over the 8 starts.
+#[inline(always)]
+fn even_test(c: &[u8; 64], ev: [&[u8; 64]; 8], t: u8) -> [u8; 64] {
+    let mut flags = [0u8; 64];
+    for k in 0..64 {
+        let hi = c[k].saturating_add(t);
+        let lo = c[k].saturating_sub(t);
+        let b: [u8; 8] = std::array::from_fn(|j| ev[j][k].saturating_sub(hi));
+        let d: [u8; 8] = std::array::from_fn(|j| lo.saturating_sub(ev[j][k]));
+        let arc = |e: [u8; 8]| -> u8 {
+            let p: [u8; 8] = std::array::from_fn(|j| e[j].min(e[(j + 1) & 7]));
+            let q: [u8; 8] = std::array::from_fn(|j| p[j].min(p[(j + 2) & 7]));
+            q.into_iter().fold(0, u8::max)
+        };
+        flags[k] = arc(b).max(arc(d));
+    }
+    flags
 }
 
 /// `Some(score)` if `data[p]` is a FAST-9 corner at threshold `t`. The score is Rosten and
@@ -570,7 +706,7 @@ fn corner_score(data: &[u8], p: usize, offsets: &[isize; 16], t: u8) -> Option<u
 
 /// Keeps `n` corners spread over a `w x h` level: about `n` square buckets, the strongest of
 /// every bucket first, then the second strongest, ... (ties by position, deterministic).
-fn distribute(mut corners: Vec<Corner>, w: usize, h: usize, n: usize) -> Vec<Corner> {
+fn distribute(corners: Vec<Corner>, w: usize, h: usize, n: usize) -> Vec<Corner> {
     if corners.len() <= n {
         return corners;
     }
@@ -585,31 +721,31 @@ fn distribute(mut corners: Vec<Corner>, w: usize, h: usize, n: usize) -> Vec<Cor
         let by = (((c.y as usize - EDGE_THRESHOLD) as f64) / side) as usize;
         by * nbx + bx.min(nbx - 1)
     };
-    // Sort by (bucket, score desc, y, x); the rank inside the bucket follows.
-    corners.sort_by(|a, b| {
-        bucket(a)
-            .cmp(&bucket(b))
-            .then(b.score.cmp(&a.score))
-            .then(a.y.cmp(&b.y))
-            .then(a.x.cmp(&b.x))
-    });
-    let mut ranked: Vec<(u32, u8, Corner)> = Vec::with_capacity(corners.len());
-    let mut prev = usize::MAX;
-    let mut rank = 0u32;
-    for c in corners {
-        let b = bucket(&c);
+    // Sort by (bucket, score desc, y, x), packed into one u64 key per corner (unique, since
+    // positions are): the rank inside the bucket follows; then by (rank, score desc, y, x).
+    let low = |c: &Corner| ((255 - c.score) as u64) << 32 | (c.y as u64) << 16 | c.x as u64;
+    let mut keys: Vec<u64> = corners
+        .iter()
+        .map(|c| (bucket(c) as u64) << 40 | low(c))
+        .collect();
+    keys.sort_unstable();
+    let mut prev = u64::MAX;
+    let mut rank = 0u64;
+    for k in keys.iter_mut() {
+        let b = *k >> 40;
         rank = if b == prev { rank + 1 } else { 0 };
         prev = b;
-        ranked.push((rank, c.score, c));
+        *k = rank << 40 | (*k & ((1 << 40) - 1));
     }
-    ranked.sort_by(|a, b| {
-        a.0.cmp(&b.0)
-            .then(b.1.cmp(&a.1))
-            .then(a.2.y.cmp(&b.2.y))
-            .then(a.2.x.cmp(&b.2.x))
-    });
-    ranked.truncate(n);
-    ranked.into_iter().map(|r| r.2).collect()
+    keys.sort_unstable();
+    keys.truncate(n);
+    keys.into_iter()
+        .map(|k| Corner {
+            x: (k & 0xffff) as u16,
+            y: ((k >> 16) & 0xffff) as u16,
+            score: 255 - ((k >> 32) & 0xff) as u8,
+        })
+        .collect()
 }
 
 /// Half-widths of the disc of radius `r` per row offset (symmetric in both axes).
@@ -617,6 +753,22 @@ fn disc_bounds(r: i32) -> Vec<i32> {
     (0..=r)
         .map(|v| (((r * r - v * v) as f64).sqrt()).floor() as i32)
         .collect()
+}
+
+/// Per row offset `v = 0..=15`, 32 column weights for `u = k - 15`: `inside(v)` where
+/// `|u| <= umax(v)` (the disc of radius `r = 15`), else 0.
+fn disc_weights(r: i32, inside: impl Fn(i32) -> i16) -> [[i16; 32]; 16] {
+    let umax = disc_bounds(r);
+    std::array::from_fn(|v| {
+        std::array::from_fn(|k| {
+            let u = k as i32 - r;
+            if u.abs() <= umax[v] {
+                inside(v as i32)
+            } else {
+                0
+            }
+        })
+    })
 }
 
 /// The 256 BRIEF test pairs: i.i.d. isotropic Gaussian offsets with sigma `31/5` (Rublee et
