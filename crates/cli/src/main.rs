@@ -2,7 +2,7 @@
 
 use clap::{Parser, Subcommand};
 use sightline::commands::{
-    audit, bench, certify, export, necessity, reduce, render, robust, serve, synth,
+    audit, bench, certify, design, export, necessity, reduce, render, robust, serve, synth,
 };
 use sightline::config::Config;
 use sightline::{exit, presets, CliError};
@@ -178,6 +178,27 @@ fn certificate_spec(
     })
 }
 
+/// [`certificate_spec`] when `--config` or any model flag is given; `None` otherwise (the
+/// command then uses the specification stored in the controller file).
+fn given_spec(
+    config: Option<&PathBuf>,
+    model: &ModelArgs,
+    nominal_closeness: Option<f64>,
+) -> Result<Option<sightline_robust::CertificateSpec>, CliError> {
+    let given = model.slope.is_some()
+        || model.r0.is_some()
+        || model.radius.is_some()
+        || model.delta_ref.is_some()
+        || model.r_ref.is_some()
+        || model.tracking_states.is_some()
+        || nominal_closeness.is_some();
+    if config.is_some() || given {
+        certificate_spec(config, model, nominal_closeness).map(Some)
+    } else {
+        Ok(None)
+    }
+}
+
 #[derive(Subcommand)]
 enum SweepAction {
     /// Merge sweep outputs (shards of one sweep) into one directory.
@@ -211,11 +232,55 @@ enum Command {
         #[arg(long)]
         save: Option<PathBuf>,
     },
+    /// Your plant and perception data in, a certified robust controller out: the error model
+    /// (R0, S per candidate radius, the radius rule), the robust synthesis, the certificate, the
+    /// error profile, summary and manifest in DIR (complete or absent).
+    Design {
+        /// The plant: the [system] and [cost] tables of `synth` (and [synthesis], [solver],
+        /// [design] where given).
+        #[arg(long)]
+        system: PathBuf,
+        /// Training data (.npz): `states` (N x n) and `measurements` (N x p, the perception
+        /// output at those states).
+        #[arg(long)]
+        data: PathBuf,
+        /// Slope samples (.npz): `centers` (index of the training point each sample was drawn
+        /// around), `states`, `measurements`. Without it: pairs of training points within r.
+        #[arg(long)]
+        samples: Option<PathBuf>,
+        /// The reference the controller will track (CSV: one row per step, one column per
+        /// tracked state; optional header row).
+        #[arg(long, conflicts_with_all = ["delta_ref", "r_ref"])]
+        reference: Option<PathBuf>,
+        /// Largest waypoint step Delta_ref (instead of --reference; with --r-ref).
+        #[arg(long, allow_negative_numbers = true, requires = "r_ref")]
+        delta_ref: Option<f64>,
+        /// Distance r_ref of the reference from the training data (with --delta-ref).
+        #[arg(long, allow_negative_numbers = true, requires = "delta_ref")]
+        r_ref: Option<f64>,
+        /// Radius r of the error model, or `auto` (default): the candidate with the smallest
+        /// gamma_min.
+        #[arg(long, allow_hyphen_values = true)]
+        radius: Option<String>,
+        /// `l1` (robust L1) or `lqg` (robust LQG, squared H2); default: [synthesis] objective.
+        #[arg(long)]
+        objective: Option<String>,
+        /// FIR horizon T (default: [synthesis] horizon, 200).
+        #[arg(long)]
+        horizon: Option<usize>,
+        /// Output directory (written as a temporary sibling, then renamed into place).
+        #[arg(long)]
+        out: PathBuf,
+        /// Replace an existing output directory.
+        #[arg(long)]
+        force: bool,
+    },
     /// Certify a saved controller against a perception-error model (Theorem 4.1).
     Certify {
         /// A controller file written by `synth --save` (validated before use).
         controller: PathBuf,
         /// Take the error model from this config's [robust] table (no model flags with it).
+        /// Without --config and without model flags: the specification stored in the file.
         #[arg(long)]
         config: Option<PathBuf>,
         #[command(flatten)]
@@ -232,7 +297,8 @@ enum Command {
     Audit {
         /// A controller file written by `synth --save` (validated before use).
         controller: PathBuf,
-        /// Take the error model and task from this config's [robust] table.
+        /// Take the error model and task from this config's [robust] table. Without --config
+        /// and without model flags: the specification stored in the file.
         #[arg(long)]
         config: Option<PathBuf>,
         #[command(flatten)]
@@ -566,7 +632,7 @@ fn bench_audit(runs: usize, json: bool) -> Result<i32, CliError> {
     let mut last = None;
     for _ in 0..runs {
         let t0 = std::time::Instant::now();
-        let a = audit::run(&path, &spec, &settings)?;
+        let a = audit::run(&path, Some(spec.clone()), &settings)?;
         times.push(t0.elapsed().as_secs_f64());
         last = Some(a);
     }
@@ -713,6 +779,45 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             save_if_ok(save, code, &cfg, s.response.as_ref(), value, json)?;
             Ok(code)
         }
+        Command::Design {
+            system,
+            data,
+            samples,
+            reference,
+            delta_ref,
+            r_ref,
+            radius,
+            objective,
+            horizon,
+            out,
+            force,
+        } => {
+            let o = design::run(&design::DesignArgs {
+                system,
+                data,
+                samples,
+                reference,
+                delta_ref,
+                r_ref,
+                radius,
+                objective,
+                horizon,
+                out: out.clone(),
+                force,
+                command_line: std::env::args().collect(),
+            })?;
+            print!("{}", design::summary_text(&o.summary, &o.error_model));
+            println!(
+                "results written to {} (error_model.json, {}summary.md, summary.json, error_profile.png, manifest.json)",
+                out.display(),
+                if o.summary.certificate.is_some() {
+                    "controller.json, controller.npz, certificate.json, "
+                } else {
+                    ""
+                }
+            );
+            Ok(o.code)
+        }
         Command::Certify {
             controller,
             config,
@@ -720,8 +825,8 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             nominal_closeness,
             json,
         } => {
-            let spec = certificate_spec(config.as_ref(), &model, nominal_closeness)?;
-            let rep = certify::run(&controller, &spec)?;
+            let spec = given_spec(config.as_ref(), &model, nominal_closeness)?;
+            let rep = certify::run(&controller, spec)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&rep).expect("json"));
             } else {
@@ -741,13 +846,13 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             seed,
             json,
         } => {
-            let spec = certificate_spec(config.as_ref(), &model, None)?;
+            let spec = given_spec(config.as_ref(), &model, None)?;
             let settings = sightline_robust::AuditSettings {
                 steps,
                 seed,
                 ..Default::default()
             };
-            let rep = audit::run(&controller, &spec, &settings)?;
+            let rep = audit::run(&controller, spec, &settings)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&rep).expect("json"));
             } else {
@@ -776,16 +881,7 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                     ))
                 }
             };
-            let given = model.slope.is_some()
-                || model.r0.is_some()
-                || model.radius.is_some()
-                || model.delta_ref.is_some()
-                || model.tracking_states.is_some();
-            let spec = if config.is_some() || given {
-                Some(certificate_spec(config.as_ref(), &model, None)?)
-            } else {
-                None
-            };
+            let spec = given_spec(config.as_ref(), &model, None)?;
             let table = if table {
                 table_orders.unwrap_or_else(|| reduce::default_table(usize::MAX))
             } else {
