@@ -255,7 +255,8 @@ impl SectorReadout {
         let rho = (gate[a] - c[0]).hypot(gate[b] - c[1]);
         let width = std::f64::consts::TAU * rho / self.count() as f64;
         let moved = (y[a] - gate[a]).hypot(y[b] - gate[b]) / width;
-        if !(moved <= self.data.trust) {
+        // A non-finite move (a degenerate gate at the centre) is not trusted either.
+        if moved.is_nan() || moved > self.data.trust {
             y.copy_from_slice(&gate[..q]);
         }
     }
