@@ -158,14 +158,8 @@ pub fn filters(
     Ok(exit::OK)
 }
 
-/// `bench --cnn --cnn-diagnose [S1,S2,..]`: the diagnosis of the map's error
-/// ([`sightline_sim::cnn::diagnose_cnn`]; extra sector counts from the list, may be empty).
-pub fn diagnose(
-    list: &str,
-    quick: bool,
-    file: Option<&std::path::Path>,
-    json: bool,
-) -> Result<i32, CliError> {
+/// Parses the extra sector counts of `--cnn-diagnose` (`""` = none; each 2..=4096).
+pub fn parse_sector_counts(list: &str) -> Result<Vec<usize>, CliError> {
     let counts: Vec<usize> = if list.trim().is_empty() {
         Vec::new()
     } else {
@@ -184,6 +178,18 @@ pub fn diagnose(
             "--cnn-diagnose {list:?}: every sector count must be in 2..=4096"
         )));
     }
+    Ok(counts)
+}
+
+/// `bench --cnn --cnn-diagnose [S1,S2,..]`: the diagnosis of the map's error
+/// ([`sightline_sim::cnn::diagnose_cnn`]; extra sector counts from the list, may be empty).
+pub fn diagnose(
+    list: &str,
+    quick: bool,
+    file: Option<&std::path::Path>,
+    json: bool,
+) -> Result<i32, CliError> {
+    let counts = parse_sector_counts(list)?;
     let settings = settings(quick, file)?;
     let d = diagnose_cnn(&settings, &counts, 1000)?;
     if json {
@@ -242,4 +248,20 @@ pub fn diagnose(
         d.load_average.as_deref().unwrap_or("unknown")
     );
     Ok(exit::OK)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sector_count_lists_parse_or_are_usage_errors() {
+        assert_eq!(parse_sector_counts("").unwrap(), Vec::<usize>::new());
+        assert_eq!(parse_sector_counts("16, 64").unwrap(), vec![16, 64]);
+        for bad in ["1", "8,x", "5000"] {
+            let e = parse_sector_counts(bad).unwrap_err();
+            assert!(matches!(e, CliError::Usage(_)), "{bad}");
+            assert!(e.to_string().contains("--cnn-diagnose"), "{e}");
+        }
+    }
 }
