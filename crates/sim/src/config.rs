@@ -353,6 +353,15 @@ pub struct ErrorModelSettings {
     /// `tau` of Prop. 3.2 (the true maximal slope around each training point is attained at
     /// distance at least `tau`), `0 < tau <= r` \[omitted: `r/2`\]. Used only with `lipschitz`.
     pub lipschitz_tau: Option<f64>,
+    /// A floor for `R0` (world units) \[omitted\]. Theorem 3.3 uses the slope bound only as
+    /// `||e(x)|| <= ||e_d|| + S ||x - x_d|| <= R0 + S ||x - x_d||` on the balls, so with a floor
+    /// the model takes `R0 = max(max_d ||e_d||_inf, r0_floor)` and the slope of the error
+    /// *norm above it*, `S = max (||e(x)||_inf - R0)^+ / ||x - x_d||_inf` over the measured
+    /// slope samples of every ball, instead of `||e(x) - e(x_d)|| / ||x - x_d||`: a map whose
+    /// error has a noise floor (it does not vanish as `x -> x_d`, as a feature-based map's does
+    /// not) then gets a finite slope, at the price of a larger `R0`. Only with measured slope
+    /// samples (`reproduce dashboard --map vo`, recorded data); off by default.
+    pub r0_floor: Option<f64>,
     /// Positions drawn uniformly over the field of view as far test points of the error
     /// profile (in addition to the hold-out trajectories) \[2000\].
     pub test_points: usize,
@@ -369,6 +378,7 @@ impl Default for ErrorModelSettings {
             max_slope_points: None,
             lipschitz: None,
             lipschitz_tau: None,
+            r0_floor: None,
             test_points: 2000,
             profile_bin_width: 0.02,
         }
@@ -824,6 +834,9 @@ impl SyntheticConfig {
                     "only together with error_model.lipschitz (Prop. 3.2 needs both)",
                 ));
             }
+        }
+        if let Some(f) = e.r0_floor {
+            positive("error_model.r0_floor", f)?;
         }
         if e.test_points > 10_000_000 {
             return Err(invalid(

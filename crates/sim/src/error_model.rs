@@ -384,8 +384,12 @@ pub fn build_error_model(
         .collect();
     let errs: Vec<Vec<f64>> = inputs.training_errors.iter().map(|e| e.to_vec()).collect();
     let all = ErrorDataset::new(&states, &errs, Norm::Inf)?;
-    // R0 over every training point (at least the subset's: sound either way).
-    let r0 = all.r0();
+    // R0 over every training point (at least the subset's: sound either way), raised to the
+    // floor if one is set (`ErrorModelSettings::r0_floor`).
+    let r0 = match em.r0_floor {
+        Some(f) => all.r0().max(f),
+        None => all.r0(),
+    };
     let n = states.len();
     let stride = match em.max_slope_points {
         Some(k) => n.div_ceil(k).max(1),
@@ -415,11 +419,21 @@ pub fn build_error_model(
             let mut groups = Vec::with_capacity(slope_points.len());
             for &i in &slope_points {
                 let near = index.within(&states[i], r)?;
+                let errors = near.iter().map(|n| smp[n.index].1.to_vec());
+                // With a floor: the slope of the norm above R0 (the errors shrunk to norm
+                // `(||e|| - R0)^+`, measured from zero).
+                let (e_d, errors) = match em.r0_floor {
+                    Some(_) => (
+                        vec![0.0; errs[i].len()],
+                        errors.map(|e| norm_excess(&e, r0)).collect(),
+                    ),
+                    None => (errs[i].clone(), errors.collect()),
+                };
                 groups.push(sightline_robust::LocalSamples {
                     x_d: states[i].clone(),
-                    e_d: errs[i].clone(),
+                    e_d,
                     states: near.iter().map(|n| smp[n.index].0.to_vec()).collect(),
-                    errors: near.iter().map(|n| smp[n.index].1.to_vec()).collect(),
+                    errors,
                 });
             }
             return Ok(sightline_robust::estimate_slope_from_samples(
@@ -427,6 +441,14 @@ pub fn build_error_model(
                 r,
                 Norm::Inf,
             )?);
+        }
+        if let Some(f) = em.r0_floor {
+            return Err(crate::error::invalid(
+                "error_model.r0_floor",
+                f,
+                "omit it for this map: the floor's norm slope is estimated from measured slope \
+                 samples only (reproduce dashboard --map vo, recorded data)",
+            ));
         }
         let scheme = SamplingScheme::Lattice {
             spacing: r / em.grid_points_per_axis as f64,
@@ -654,9 +676,42 @@ pub fn uniform_fov_points(
         .collect()
 }
 
+/// `e` scaled to inf-norm `(||e||_inf - r0)^+` (zero at or below `r0`): its distance from zero
+/// is the error norm's excess over `r0`.
+fn norm_excess(e: &[f64], r0: f64) -> Vec<f64> {
+    let n = e.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if n <= r0 || n == 0.0 {
+        return vec![0.0; e.len()];
+    }
+    let k = (n - r0) / n;
+    e.iter().map(|v| v * k).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn norm_excess_gives_the_slope_of_the_norm_above_the_floor() {
+        // By hand: x_d = 0; a sample at inf-distance 0.1 with error norm 0.05 and one at 0.2
+        // with 0.02. Above R0 = 0.03: slopes (0.05 - 0.03) / 0.1 = 0.2 and 0, so S = 0.2.
+        let r0 = 0.03;
+        let e1 = norm_excess(&[0.05, -0.01], r0);
+        assert!(
+            (e1[0] - 0.02).abs() < 1e-15 && (e1[1] + 0.004).abs() < 1e-15,
+            "{e1:?}"
+        );
+        let e2 = norm_excess(&[0.02, 0.01], r0);
+        assert_eq!(e2, vec![0.0, 0.0]);
+        let g = sightline_robust::LocalSamples {
+            x_d: vec![0.0, 0.0],
+            e_d: vec![0.0, 0.0],
+            states: vec![vec![0.1, 0.05], vec![-0.2, 0.0]],
+            errors: vec![e1, e2],
+        };
+        let s = sightline_robust::estimate_slope_from_samples(&[g], 0.5, Norm::Inf).unwrap();
+        assert!((s.max - 0.2).abs() < 1e-12, "{}", s.max);
+    }
     use crate::config::SyntheticConfig;
 
     fn task(r_ref: f64, delta_ref: f64) -> TaskBounds {

@@ -110,4 +110,46 @@ fn vo_rejects_frames_too_small_for_its_pyramid() {
     c.map.vo.database_frames = 1;
     let msg = c.validate().unwrap_err().to_string();
     assert!(msg.contains("map.vo.database_frames"), "{msg}");
+    let mut c = DashboardConfig::for_map(MapKind::Vo);
+    c.map.vo.second_opinion_m = Some(-1.0);
+    let msg = c.validate().unwrap_err().to_string();
+    assert!(msg.contains("map.vo.second_opinion_m"), "{msg}");
+    let mut c = DashboardConfig::for_map(MapKind::Vo);
+    c.error_model.r0_floor = Some(f64::NAN);
+    let msg = c.validate().unwrap_err().to_string();
+    assert!(msg.contains("error_model.r0_floor"), "{msg}");
+}
+
+/// With `r0_floor` the model's `R0` is at least the floor (the training errors are exact) and its
+/// slope is the norm excess over it, recomputed here from `vo_profile.csv` (every profile
+/// frame's error against its distance to the nearest database pose: with one `R0` for all
+/// balls the nearest training point gives the largest ratio); the second-opinion check runs.
+#[test]
+fn vo_floor_and_second_opinion_give_the_norm_excess_slope() {
+    let mut cfg = tiny();
+    let m = cfg.plant.metres_per_unit;
+    let floor = 0.01 / m;
+    cfg.error_model.r0_floor = Some(floor);
+    cfg.map.vo.second_opinion_m = Some(1.0);
+    cfg.validate().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("vo");
+    let s = reproduce_with::<VoMap>(&cfg, &out, &RunOptions::default()).unwrap();
+    let model = &s.error_model.model;
+    assert!(model.r0 >= floor, "{} < {floor}", model.r0);
+    let csv = std::fs::read_to_string(out.join("vo_profile.csv")).unwrap();
+    let r_m = model.radius * m;
+    let mut slope = 0.0f64;
+    for line in csv.lines().skip(1) {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        let (d, e) = (v[0], v[1]);
+        if e.is_finite() && d > 0.0 && d <= r_m {
+            slope = slope.max((e - model.r0 * m).max(0.0) / d);
+        }
+    }
+    assert!(
+        (model.slope - slope).abs() <= 1e-9 * slope.max(1.0),
+        "model {} recomputed {slope}",
+        model.slope
+    );
 }

@@ -459,6 +459,13 @@ impl Database {
                 got: image.width() * image.height(),
             });
         }
+        let (features, thumb) = self.describe_query(image)?;
+        self.localise_features(&features, &thumb, seed)
+    }
+
+    /// The features and the global descriptor of a query image (what [`Database::localise`]
+    /// computes before matching; the extractor is built once per database).
+    pub fn describe_query(&self, image: &GrayImage) -> Result<(Features, Vec<f32>), VoError> {
         let features = match self.extractor.get() {
             Some(ex) => ex,
             None => {
@@ -472,7 +479,7 @@ impl Database {
             self.settings.thumbnail[0],
             self.settings.thumbnail[1],
         );
-        self.localise_features(&features, &thumb, seed)
+        Ok((features, thumb))
     }
 
     /// Localises precomputed query features and thumbnail.

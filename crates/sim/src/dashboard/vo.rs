@@ -57,6 +57,12 @@ pub struct VoMapSettings {
     /// counts as a failure (`no_measurement`) \[5\]. Uses the database pose only, never the
     /// true pose.
     pub max_offset_from_frame: f64,
+    /// Second-opinion alias check \[omitted: off\]: the query is also localised against the
+    /// most similar candidate frame (global descriptor) other than the one its pose came from;
+    /// if that succeeds and the two camera centres are more than this many metres apart, the
+    /// place is ambiguous and the frame counts as a failure (`no_measurement`). Image and
+    /// database only, never the true pose.
+    pub second_opinion_m: Option<f64>,
     /// Feature extraction, matching, PnP (`sightline_vo::VoSettings`).
     pub localisation: VoSettings,
 }
@@ -69,6 +75,7 @@ impl Default for VoMapSettings {
             profile_radius: 3.0,
             profile_bin: 0.25,
             max_offset_from_frame: 5.0,
+            second_opinion_m: None,
             localisation: VoSettings::default(),
         }
     }
@@ -100,6 +107,15 @@ impl VoMapSettings {
                 return Err(invalid(name, v, "a finite number > 0 (metres)"));
             }
         }
+        if let Some(v) = self.second_opinion_m {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid(
+                    "map.vo.second_opinion_m",
+                    v,
+                    "a finite number > 0 (metres), or omit it",
+                ));
+            }
+        }
         self.localisation.validate()?;
         Ok(())
     }
@@ -112,6 +128,7 @@ pub struct VoMap {
     spec: sightline_scene::CameraSpec,
     metres_per_unit: f64,
     max_offset_from_frame: f64,
+    second_opinion_m: Option<f64>,
 }
 
 /// `VoError` -> the pipeline's failure (localisation failures) or a hard error (bad input).
@@ -146,8 +163,37 @@ impl VoMap {
     /// Localises one frame: the vehicle position (state units), or a typed failure.
     pub fn localise(&self, frame: &Frame) -> Result<Measurement, SimError> {
         let g = GrayImage::from_rgb(frame.width as usize, frame.height as usize, &frame.rgb)?;
-        match self.database.localise(&g, image_seed(&g)) {
+        let seed = image_seed(&g);
+        let (features, thumb) = self.database.describe_query(&g)?;
+        match self.database.localise_features(&features, &thumb, seed) {
             Ok(l) => {
+                if let Some(agree) = self.second_opinion_m {
+                    let other = self
+                        .database
+                        .candidates(&thumb)
+                        .into_iter()
+                        .find(|&c| c != l.frame);
+                    if let Some(c) = other {
+                        match self.database.localise_in_frame(&features, c, seed ^ 0x2) {
+                            Ok(l2) => {
+                                let d = (l2.pose.camera_center() - l.pose.camera_center()).norm();
+                                if d.is_nan() || d > agree {
+                                    return Ok(Measurement::Failed(
+                                        PerceptionFailure::NoMeasurement {
+                                            reason: format!(
+                                                "candidate frames {} and {c} disagree by {d:.1} m \
+                                                 (perceptual alias)",
+                                                l.frame
+                                            ),
+                                        },
+                                    ));
+                                }
+                            }
+                            Err(e) if e.is_localisation_failure() => {}
+                            Err(e) => return Err(e.into()),
+                        }
+                    }
+                }
                 let c = l.pose.camera_center();
                 let cf = self.database.frames()[l.frame].pose.camera_center();
                 let off = (c - cf).norm();
@@ -336,6 +382,7 @@ impl VoMap {
             spec,
             metres_per_unit: m,
             max_offset_from_frame: s.max_offset_from_frame,
+            second_opinion_m: s.second_opinion_m,
         };
         let summary = VoSummary {
             settings: s.clone(),
