@@ -596,3 +596,147 @@ fn infeasible_design_exits_3_with_limits_that_check_against_the_program() {
         );
     }
 }
+
+/// `--radius auto` on the shipped example (`examples/design/`, at `T = 30`): every candidate's
+/// slope is recomputed here by a direct loop over SAMPLES.npz (Prop. 3.2 per ball: the largest
+/// `||e_j - e_d||_inf / ||x_j - x_d||_inf` over the samples of centre `d` within `r`), its
+/// `gamma_min` by the robust program's own LP, and the chosen radius must be the candidate with
+/// the smallest `gamma_min`.
+#[test]
+fn radius_auto_picks_the_smallest_gamma_min_with_slopes_from_the_samples() {
+    use ndarray::{Array1, Array2};
+    use ndarray_npy::NpzReader;
+    let dir = tempdir();
+    let d = dir.path();
+    let ex = common::workspace_root().join("examples/design");
+    let arg = |f: &str| ex.join(f).display().to_string();
+    let (sys, train, smp, refc) = (
+        arg("SYSTEM.toml"),
+        arg("TRAIN.npz"),
+        arg("SAMPLES.npz"),
+        arg("REF.csv"),
+    );
+    let run = sightline(
+        d,
+        &[
+            "design",
+            "--system",
+            &sys,
+            "--data",
+            &train,
+            "--samples",
+            &smp,
+            "--reference",
+            &refc,
+            "--horizon",
+            "30",
+            "--out",
+            "out",
+        ],
+    );
+    assert!(matches!(run.code, Some(0) | Some(3)), "{}", run.describe());
+    let e = json(&d.join("out/error_model.json"));
+    let s = json(&d.join("out/summary.json"));
+    let mut t = NpzReader::new(std::fs::File::open(ex.join("TRAIN.npz")).unwrap()).unwrap();
+    let tx: Array2<f64> = t.by_name("states").unwrap();
+    let ty: Array2<f64> = t.by_name("measurements").unwrap();
+    let mut z = NpzReader::new(std::fs::File::open(ex.join("SAMPLES.npz")).unwrap()).unwrap();
+    let c: Array1<i64> = z.by_name("centers").unwrap();
+    let sx: Array2<f64> = z.by_name("states").unwrap();
+    let sy: Array2<f64> = z.by_name("measurements").unwrap();
+    // Positions (tracked states 0 and 2) and errors y - C x.
+    let pe = |x: &Array2<f64>, y: &Array2<f64>, i: usize| {
+        (
+            [x[[i, 0]], x[[i, 2]]],
+            [y[[i, 0]] - x[[i, 0]], y[[i, 1]] - x[[i, 2]]],
+        )
+    };
+    let inf = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).abs().max((a[1] - b[1]).abs());
+    let slope = |r: f64| {
+        let mut m = 0.0f64;
+        for j in 0..c.len() {
+            let k = c[j] as usize;
+            let (xd, ed) = pe(&tx, &ty, k);
+            let (xj, ej) = pe(&sx, &sy, j);
+            let dist = inf(xj, xd);
+            // (Within r up to 1e-12 relative, and not coincident with the centre: the
+            // documented rule of the slope estimate for measured samples.)
+            if dist <= r * (1.0 + 1e-12) && dist > 1e-12 * r {
+                m = m.max(inf(ej, ed) / dist);
+            }
+        }
+        m
+    };
+    let r0 = (0..tx.nrows())
+        .map(|i| {
+            let (_, e) = pe(&tx, &ty, i);
+            e[0].abs().max(e[1].abs())
+        })
+        .fold(0.0f64, f64::max);
+    let (delta_ref, r_ref) = (
+        s["delta_ref"].as_f64().unwrap(),
+        s["r_ref"].as_f64().unwrap(),
+    );
+    let mut feasible: Vec<(f64, f64)> = Vec::new();
+    for cand in e["candidates"].as_array().unwrap() {
+        let r = cand["radius"].as_f64().unwrap();
+        let sl = slope(r);
+        let got = cand["slope"].as_f64().unwrap();
+        assert!(
+            (sl - got).abs() <= 1e-12 * sl.max(1e-300),
+            "r = {r}: slope {got} vs {sl}"
+        );
+        let p = RobustProblem {
+            system: sightline_sim::error_model::waypoint_plant(0.1, 1.0).unwrap(),
+            q_sqrt: sightline_lti::Mat::identity(4, 4),
+            r_sqrt: sightline_lti::Mat::identity(2, 2),
+            horizon: 30,
+            feedthrough: false,
+            objective: RobustObjective::L1,
+            model: ErrorModel {
+                slope: sl,
+                r0,
+                radius: r,
+            },
+            task: WaypointTask {
+                delta_ref,
+                r_ref,
+                tracking_states: Some(vec![0, 2]),
+            },
+            search: SearchSettings::default(),
+            solver: sightline_sls::SolverSettings::default(),
+        };
+        let g = p.gamma_min().unwrap();
+        if g.status.has_solution() && g.value.is_finite() {
+            let gm = cand["gamma_min"]
+                .as_f64()
+                .expect("feasible here, so in the file too");
+            assert!(
+                (gm - g.value).abs() <= 1e-6 * g.value,
+                "r = {r}: gamma_min {gm} vs {}",
+                g.value
+            );
+            feasible.push((r, g.value));
+        } else {
+            assert!(cand["gamma_min"].is_null(), "r = {r}: infeasible here");
+        }
+    }
+    // The chosen radius has the smallest gamma_min (to the LP's accuracy: candidates whose
+    // gamma_min agree to 1e-6 are ties).
+    let chosen = e["radius"].as_f64().unwrap();
+    match feasible.iter().map(|f| f.1).reduce(f64::min) {
+        Some(min) => {
+            let at = feasible
+                .iter()
+                .find(|f| f.0 == chosen)
+                .expect("the chosen radius is feasible");
+            assert!(
+                at.1 <= min * (1.0 + 1e-6),
+                "chosen r = {chosen}: {} vs min {min}",
+                at.1
+            );
+        }
+        None => assert_eq!(e["radius_reason"]["rule"], "none_feasible"),
+    }
+    assert_eq!(e["radius_auto"], true);
+}

@@ -342,3 +342,78 @@ impl TaskBounds {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::norm::Norm;
+
+    fn data() -> ErrorDataset {
+        let x = vec![vec![0.0, 0.0], vec![1.0, 0.0], vec![1.0, 1.0]];
+        let e = vec![vec![0.01, 0.0], vec![0.0, -0.02], vec![0.0, 0.0]];
+        ErrorDataset::new(&x, &e, Norm::Inf).unwrap()
+    }
+
+    /// The task of three waypoints, by hand: steps 0.5 and 0.8 (inf-norm), distances to the
+    /// nearest training point 0.1, 0.5 and 0.3; the margins as documented.
+    #[test]
+    fn reference_task_and_margins_by_hand() {
+        let wp = vec![vec![0.1, 0.0], vec![0.5, 0.5], vec![1.0, 1.3]];
+        let (step, dist, start) = reference_task(&wp, &data(), wp.len()).unwrap();
+        assert!((step - 0.8).abs() < 1e-15, "{step}");
+        assert!((dist - 0.5).abs() < 1e-15, "{dist}");
+        assert!((start - 0.1).abs() < 1e-15, "{start}");
+        // Distances over the first two waypoints only.
+        let (_, d2, _) = reference_task(&wp, &data(), 2).unwrap();
+        assert!((d2 - 0.5).abs() < 1e-15);
+        let t = TaskBounds::with_margins((step, dist, start), 0.02, 0.01, 0.7);
+        assert!((t.delta_ref - 0.82).abs() < 1e-15, "max(0.8 + 0.02, 0.7)");
+        assert!(
+            (t.r_ref - 0.82).abs() < 1e-15,
+            "max(0.5 + 0.03, 0.1 + 0.02 + 0.7)"
+        );
+    }
+
+    /// The rule: the smallest gamma_min, the earliest on ties, the largest radius when none is
+    /// feasible; a given radius solves no gamma_min.
+    #[test]
+    fn radius_rule() {
+        let est = |r: f64| -> Result<(SlopeEstimate, f64), RobustError> {
+            let s = slope_from_neighbours(&data(), &data(), r)?;
+            let m = s.max;
+            Ok((s, m))
+        };
+        let table = |gms: Vec<Option<f64>>| {
+            move |m: ErrorModel| -> Result<(SynthesisStatus, Option<f64>), RobustError> {
+                let i = [0.5, 1.0, 2.0].iter().position(|&r| r == m.radius).unwrap();
+                Ok(match gms[i] {
+                    Some(g) => (SynthesisStatus::Optimal, Some(g)),
+                    None => (SynthesisStatus::Infeasible, None),
+                })
+            }
+        };
+        let auto = RadiusRule::Auto(vec![0.5, 1.0, 2.0]);
+        let f = fit_radius(
+            0.02,
+            &auto,
+            &est,
+            &table(vec![Some(0.3), Some(0.2), Some(0.2)]),
+            &|| {},
+        )
+        .unwrap();
+        assert_eq!((f.chosen, f.model.radius), (1, 1.0));
+        assert_eq!(f.reason, RadiusReason::SmallestGammaMin { gamma_min: 0.2 });
+        let f = fit_radius(0.02, &auto, &est, &table(vec![None, None, None]), &|| {}).unwrap();
+        assert_eq!((f.chosen, f.reason), (2, RadiusReason::NoneFeasible));
+        let given = RadiusRule::Given(1.0);
+        let never = |_: ErrorModel| -> Result<(SynthesisStatus, Option<f64>), RobustError> {
+            panic!("no gamma_min for a given radius")
+        };
+        let f = fit_radius(0.02, &given, &est, &never, &|| {}).unwrap();
+        assert_eq!((f.reason, f.model.radius), (RadiusReason::Given, 1.0));
+        // Slope at r = 1 from the pairs: |(0, -0.02) - (0.01, 0)| / 1 = 0.02 between points 0
+        // and 1, 0.02 / 1 between 1 and 2; point 0 and 2 are 1 apart too: 0.01.
+        assert!((f.model.slope - 0.02).abs() < 1e-15, "{}", f.model.slope);
+        assert!(fit_radius(0.02, &RadiusRule::Given(0.0), &est, &never, &|| {}).is_err());
+    }
+}
