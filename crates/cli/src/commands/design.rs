@@ -962,11 +962,15 @@ fn compute(inp: &Inputs) -> Result<(Outcome, Option<Found>, Profile), CliError> 
         Some((_, sp, se)) => Some(ErrorDataset::new(sp, se, Norm::Inf)?),
         None => None,
     };
+    // Samples inside the balls at each radius, recorded as the rule estimates the slopes.
+    let used = std::cell::RefCell::new(Vec::<(f64, usize)>::new());
     let slope_at = |r: f64| -> Result<(SlopeEstimate, f64), CliError> {
         let s = match &inp.samples {
             Some((centers, sp, se)) => slope_from_centred_samples(&all, centers, sp, se, r)?,
             None => slope_from_neighbours(&all, &all, r)?,
         };
+        used.borrow_mut()
+            .push((r, s.samples_per_point.iter().sum()));
         let m = s.max;
         Ok((s, m))
     };
@@ -977,15 +981,16 @@ fn compute(inp: &Inputs) -> Result<(Outcome, Option<Found>, Profile), CliError> 
         &|model| gamma_min(&robust_problem(inp, model, &task)),
         &|| {},
     )?;
-    let used_at =
-        |r: f64| -> Result<usize, CliError> { Ok(slope_at(r)?.0.samples_per_point.iter().sum()) };
-    let mut candidates = Vec::with_capacity(fitted.candidates.len());
-    for c in &fitted.candidates {
-        candidates.push(CandidateRecord {
+    let used = used.into_inner();
+    let candidates: Vec<CandidateRecord> = fitted
+        .candidates
+        .iter()
+        .zip(&used)
+        .map(|(c, &(_, n))| CandidateRecord {
             candidate: c.clone(),
-            samples_used: used_at(c.radius)?,
-        });
-    }
+            samples_used: n,
+        })
+        .collect();
     let model = fitted.model;
     let safe_set = SafeSet::new(safe_data.clone(), model.slope, model.radius)?;
     let problem = robust_problem(inp, model, &task);
