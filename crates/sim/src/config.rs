@@ -330,8 +330,9 @@ pub struct ErrorModelSettings {
     /// Radius `r` of the balls around training positions in which the slope is estimated and
     /// the slope bound is assumed. Omitted \[default\]: the automatic rule picks, among
     /// `radius_candidates`, the radius whose robust program has the smallest `gamma_min` (one
-    /// exact linear-fractional solve per candidate); ties and the all-infeasible case go to the
-    /// smallest robustness-row left-hand side (reported).
+    /// exact linear-fractional solve per candidate); ties go to the earlier candidate, and when
+    /// no candidate is feasible the largest one is used and reported as such
+    /// (`sightline_robust::fit::fit_radius`).
     pub radius: Option<f64>,
     /// Candidates of the automatic radius rule (default `[0.1, 0.2, 0.3, 0.5, 0.75]`) (world units).
     pub radius_candidates: Vec<f64>,
