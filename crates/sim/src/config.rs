@@ -359,7 +359,8 @@ pub struct ErrorModelSettings {
     /// *norm above it*, `S = max (||e(x)||_inf - R0)^+ / ||x - x_d||_inf` over the measured
     /// slope samples of every ball, instead of `||e(x) - e(x_d)|| / ||x - x_d||`: a map whose
     /// error has a noise floor (it does not vanish as `x -> x_d`, as a feature-based map's does
-    /// not) then gets a finite slope, at the price of a larger `R0`. Only with measured slope
+    /// not) then gets a finite slope, at the price of a larger `R0` (which is also the nominal
+    /// designs' error level unless `synthesis.nominal_eps_e` is set). Only with measured slope
     /// samples (`reproduce dashboard --map vo`, recorded data); off by default.
     pub r0_floor: Option<f64>,
     /// Positions drawn uniformly over the field of view as far test points of the error
