@@ -330,8 +330,9 @@ pub struct ErrorModelSettings {
     /// Radius `r` of the balls around training positions in which the slope is estimated and
     /// the slope bound is assumed. Omitted \[default\]: the automatic rule picks, among
     /// `radius_candidates`, the radius whose robust program has the smallest `gamma_min` (one
-    /// exact linear-fractional solve per candidate); ties and the all-infeasible case go to the
-    /// smallest robustness-row left-hand side (reported).
+    /// exact linear-fractional solve per candidate); ties go to the earlier candidate, and when
+    /// no candidate is feasible the largest one is used and reported as such
+    /// (`sightline_robust::fit::fit_radius`).
     pub radius: Option<f64>,
     /// Candidates of the automatic radius rule (default `[0.1, 0.2, 0.3, 0.5, 0.75]`) (world units).
     pub radius_candidates: Vec<f64>,
@@ -359,7 +360,8 @@ pub struct ErrorModelSettings {
     /// *norm above it*, `S = max (||e(x)||_inf - R0)^+ / ||x - x_d||_inf` over the measured
     /// slope samples of every ball, instead of `||e(x) - e(x_d)|| / ||x - x_d||`: a map whose
     /// error has a noise floor (it does not vanish as `x -> x_d`, as a feature-based map's does
-    /// not) then gets a finite slope, at the price of a larger `R0`. Only with measured slope
+    /// not) then gets a finite slope, at the price of a larger `R0` (which is also the nominal
+    /// designs' error level unless `synthesis.nominal_eps_e` is set). Only with measured slope
     /// samples (`reproduce dashboard --map vo`, recorded data); off by default.
     pub r0_floor: Option<f64>,
     /// Positions drawn uniformly over the field of view as far test points of the error
