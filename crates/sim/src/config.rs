@@ -354,7 +354,7 @@ pub struct ErrorModelSettings {
     /// `tau` of Prop. 3.2 (the true maximal slope around each training point is attained at
     /// distance at least `tau`), `0 < tau <= r` \[omitted: `r/2`\]. Used only with `lipschitz`.
     pub lipschitz_tau: Option<f64>,
-    /// A floor for `R0` (world units) \[omitted\]. Theorem 3.3 uses the slope bound only as
+    /// A floor for `R0` (world units) \[omitted\]. Theorem 4.1 (through Lemma 3.1) uses the slope bound only as
     /// `||e(x)|| <= ||e_d|| + S ||x - x_d|| <= R0 + S ||x - x_d||` on the balls, so with a floor
     /// the model takes `R0 = max(max_d ||e_d||_inf, r0_floor)` and the slope of the error
     /// *norm above it*, `S = max (||e(x)||_inf - R0)^+ / ||x - x_d||_inf` over the measured

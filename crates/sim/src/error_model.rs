@@ -132,6 +132,15 @@ pub struct ErrorModelSummary {
     /// out), over every radius candidate.
     #[serde(default)]
     pub slope_sample_failures: usize,
+    /// Profile points (hold-out and far test points) with a training point within `r`: where
+    /// Lemma 3.1's bound `b(x)` applies.
+    #[serde(default)]
+    pub profile_points_within_radius: usize,
+    /// Of those, the points whose error exceeds the bound, `||e(x)|| > b(x)`: data the
+    /// estimated error model does not cover (the slope estimate is too low there). Zero is
+    /// what the model claims; anything else is evidence against it.
+    #[serde(default)]
+    pub profile_points_above_bound: usize,
     /// Wall time (seconds).
     pub seconds: f64,
 }
@@ -162,9 +171,27 @@ impl ErrorModelStage {
             candidates: self.candidates.clone(),
             test_point_failures: self.test_failures,
             slope_sample_failures: self.slope_failures,
+            profile_points_within_radius: self
+                .holdout_profile
+                .iter()
+                .chain(&self.test_profile)
+                .filter(|p| p.bound.is_some())
+                .count(),
+            profile_points_above_bound: points_above_bound(
+                self.holdout_profile.iter().chain(&self.test_profile),
+            ),
             seconds: self.seconds,
         }
     }
+}
+
+/// Profile points whose error norm exceeds their Lemma 3.1 bound (points without a training
+/// point within `r` have no bound and are not counted).
+pub fn points_above_bound<'a>(points: impl IntoIterator<Item = &'a ProfilePoint>) -> usize {
+    points
+        .into_iter()
+        .filter(|p| p.bound.is_some_and(|b| p.error_norm > b))
+        .count()
 }
 
 /// The state scaling `T = diag(1, s, 1, s)`: velocities measured in units of `1/s`.
@@ -624,6 +651,25 @@ fn norm_excess(e: &[f64], r0: f64) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn points_above_the_bound_are_counted_and_points_without_one_are_not() {
+        let p = |e: f64, b: Option<f64>| ProfilePoint {
+            distance_to_nearest: 0.1,
+            nearest_index: 0,
+            error_norm: e,
+            bound: b,
+        };
+        let pts = [
+            p(0.2, Some(0.1)),
+            p(0.1, Some(0.1)),
+            p(0.05, Some(0.1)),
+            p(9.0, None),
+            p(0.3, Some(0.29)),
+        ];
+        assert_eq!(points_above_bound(&pts), 2);
+        assert_eq!(points_above_bound(&pts[1..4]), 0);
+    }
 
     #[test]
     fn norm_excess_gives_the_slope_of_the_norm_above_the_floor() {
