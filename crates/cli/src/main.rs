@@ -592,6 +592,18 @@ fn reproduce_summary<C, D>(s: &sightline_sim::ExperimentSummary<C, D>) -> String
         "certificate violations (a rollout above its certified gamma): {}\n",
         s.certificate_violations
     ));
+    let em = &s.error_model;
+    out.push_str(&format!(
+        "error model check: {} of {} profile points within r = {} exceed the bound R0 + S d{}\n",
+        em.profile_points_above_bound,
+        em.profile_points_within_radius,
+        em.model.radius,
+        if em.profile_points_above_bound > 0 {
+            " (the slope estimate is too low there: certificates hold under the estimated model only)"
+        } else {
+            ""
+        }
+    ));
     out
 }
 

@@ -90,6 +90,30 @@ fn tiny_oracle_run_writes_every_output_and_refuses_to_overwrite() {
     for c in res["controllers"].as_array().unwrap() {
         assert_eq!(c["perception_failures"], 0);
     }
+    // The error model's check against its own profile: recount from the CSV (points with a
+    // finite Lemma 3.1 bound, and those whose error exceeds it) and compare with results.json
+    // and the printed line.
+    let csv = std::fs::read_to_string(out.join("error_profile_points.csv")).unwrap();
+    let (mut within, mut above) = (0usize, 0usize);
+    for line in csv.lines().skip(1) {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        if v[3].is_finite() {
+            within += 1;
+            if v[2] > v[3] {
+                above += 1;
+            }
+        }
+    }
+    assert!(within > 0);
+    assert_eq!(res["error_model"]["profile_points_within_radius"], within);
+    assert_eq!(res["error_model"]["profile_points_above_bound"], above);
+    let printed = String::from_utf8_lossy(&first.stdout).into_owned();
+    assert!(
+        printed.contains(&format!(
+            "error model check: {above} of {within} profile points"
+        )),
+        "{printed}"
+    );
     // The manifest lists the contact sheet with its hash.
     let man = std::fs::read_to_string(out.join("manifest.json")).unwrap();
     assert!(man.contains("contact_sheet.png"));
