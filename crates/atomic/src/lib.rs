@@ -33,6 +33,28 @@ pub fn parent_dir(dest: &Path) -> PathBuf {
     }
 }
 
+/// Move the finished directory `tmp` to `dest` (a sibling: same file system). An existing `dest`
+/// is first renamed aside to `.NAME.old-PID` and put back if the final rename fails, so `dest`
+/// is at every moment either the complete old directory or the complete new one; the old one is
+/// deleted afterwards.
+pub fn replace_dir(tmp: &Path, dest: &Path) -> std::io::Result<()> {
+    if !dest.exists() {
+        return std::fs::rename(tmp, dest);
+    }
+    let name = dest
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let old = parent_dir(dest).join(format!(".{name}.old-{}", std::process::id()));
+    std::fs::rename(dest, &old)?;
+    if let Err(e) = std::fs::rename(tmp, dest) {
+        let _ = std::fs::rename(&old, dest);
+        return Err(e);
+    }
+    let _ = std::fs::remove_dir_all(&old);
+    Ok(())
+}
+
 /// A new temporary sibling of `dest`, `DIR/.STEM.tmp-XXXXXX.EXT`, created with the permissions
 /// the umask gives a new file (see the crate docs). The extension of `dest` is kept.
 fn temp_for(dest: &Path) -> std::io::Result<tempfile::NamedTempFile> {
@@ -144,6 +166,31 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn replace_dir_moves_a_new_directory_in_and_replaces_an_old_one() {
+        let root = tempfile::tempdir().unwrap();
+        let dest = root.path().join("out");
+        let tmp = root.path().join(".out.tmp-1");
+        std::fs::create_dir(&tmp).unwrap();
+        std::fs::write(tmp.join("a"), "new").unwrap();
+        replace_dir(&tmp, &dest).unwrap();
+        assert_eq!(std::fs::read_to_string(dest.join("a")).unwrap(), "new");
+        // Replace: the old content is gone, nothing but `out` is left beside it.
+        std::fs::create_dir(&tmp).unwrap();
+        std::fs::write(tmp.join("b"), "newer").unwrap();
+        replace_dir(&tmp, &dest).unwrap();
+        assert!(!dest.join("a").exists());
+        assert_eq!(std::fs::read_to_string(dest.join("b")).unwrap(), "newer");
+        let names: Vec<_> = std::fs::read_dir(root.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, vec!["out".to_string()]);
+        // A missing source fails and leaves the old directory in place.
+        assert!(replace_dir(&tmp, &dest).is_err());
+        assert_eq!(std::fs::read_to_string(dest.join("b")).unwrap(), "newer");
+    }
 
     #[cfg(unix)]
     fn mode(p: &Path) -> u32 {

@@ -1500,17 +1500,7 @@ pub fn run(a: &DesignArgs) -> Result<Outcome, CliError> {
         let m = sightline_report::Manifest::build(&dir, run, started, t0.elapsed(), &files)
             .map_err(werr(&tmp))?;
         m.write(&dir).map_err(werr(&tmp))?;
-        if out.exists() {
-            let old = parent.join(format!(".{name}.old-{}", std::process::id()));
-            std::fs::rename(out, &old).map_err(io(out))?;
-            if let Err(e) = std::fs::rename(&tmp, out) {
-                let _ = std::fs::rename(&old, out);
-                return Err(io(out)(e));
-            }
-            let _ = std::fs::remove_dir_all(&old);
-        } else {
-            std::fs::rename(&tmp, out).map_err(io(out))?;
-        }
+        sightline_atomic::replace_dir(&tmp, out).map_err(io(out))?;
         Ok(())
     })();
     if written.is_err() {

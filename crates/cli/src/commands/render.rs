@@ -300,17 +300,7 @@ fn render_trajectory(
         let json =
             serde_json::to_string_pretty(&Intrinsics::of(cam)).expect("intrinsics serialise");
         write_atomic(&f, json.as_bytes()).map_err(write_error(&f))?;
-        if out.exists() {
-            let old = parent.join(format!(".{name}.old-{}", std::process::id()));
-            std::fs::rename(out, &old).map_err(io(out))?;
-            if let Err(e) = std::fs::rename(&tmp, out) {
-                let _ = std::fs::rename(&old, out);
-                return Err(io(out)(e));
-            }
-            let _ = std::fs::remove_dir_all(&old);
-        } else {
-            std::fs::rename(&tmp, out).map_err(io(out))?;
-        }
+        sightline_atomic::replace_dir(&tmp, out).map_err(io(out))?;
         Ok(())
     })();
     if written.is_err() {
