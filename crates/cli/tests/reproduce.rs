@@ -44,6 +44,45 @@ fn example_experiment_configs_parse_and_print() {
     );
 }
 
+/// The shipped dashboard configs parse; `oracle-lipschitz.toml` is the default oracle run with
+/// the one documented change (`[error_model] lipschitz = 0.1`) and nothing else.
+#[test]
+fn example_dashboard_configs_parse() {
+    let print = |extra: &[&str]| -> toml::Value {
+        let out = Command::new(bin())
+            .args(["reproduce", "dashboard", "--print-config"])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{extra:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        toml::from_str(&String::from_utf8(out.stdout).unwrap()).unwrap()
+    };
+    let dir = root().join("examples/dashboard");
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            print(&["--config", path.to_str().unwrap()]);
+        }
+    }
+    let mut default = print(&["--map", "oracle"]);
+    let lip = print(&[
+        "--config",
+        dir.join("oracle-lipschitz.toml").to_str().unwrap(),
+    ]);
+    assert_eq!(lip["error_model"]["lipschitz"].as_float(), Some(0.1));
+    assert_eq!(lip["map"]["oracle"]["slope"].as_float(), Some(0.1));
+    default["error_model"]
+        .as_table_mut()
+        .unwrap()
+        .insert("lipschitz".into(), toml::Value::Float(0.1));
+    assert_eq!(lip, default);
+}
+
 #[test]
 fn small_run_writes_results_and_refuses_to_overwrite() {
     let tmp = tempfile::tempdir().unwrap();
