@@ -23,7 +23,6 @@
 //!   and found feasible.
 
 use serde::{Deserialize, Serialize};
-use sightline_sls::problem::{Objective, SynthesisProblem};
 use sightline_sls::synthesize;
 
 use crate::error::RobustError;
@@ -64,17 +63,7 @@ pub struct FeasibilityLimits {
 /// `f` at `problem` (module docs): one LP, verified by recomputing the left-hand side from the
 /// minimiser's norms. `Ok(None)` when no FIR response of the horizon exists.
 pub fn robustness_row_minimum(problem: &RobustProblem) -> Result<Option<RowMinimum>, RobustError> {
-    let rob = problem.robustness_constraint();
-    let lhs = SynthesisProblem::new(
-        problem.system.clone(),
-        problem.horizon,
-        problem.feedthrough,
-        Objective::L1Sum {
-            terms: rob.terms.clone(),
-            constant: rob.constant,
-        },
-        vec![],
-    )?;
+    let lhs = problem.row_minimum_program()?;
     let s = synthesize(&lhs, &problem.solver)?;
     let Some(resp) = s.response.as_ref().filter(|_| s.status.has_solution()) else {
         return Ok(None);

@@ -253,6 +253,23 @@ impl RobustProblem {
             .unwrap_or_else(|_| Mat::identity(n, n))
     }
 
+    /// The LP `min_Phi` of the robustness row's left-hand side over the achievable responses
+    /// (no other constraint): the row's smallest value, used by the infeasibility diagnosis and
+    /// [`crate::limits`].
+    pub fn row_minimum_program(&self) -> Result<SynthesisProblem, RobustError> {
+        let rob = self.robustness_constraint();
+        Ok(SynthesisProblem::new(
+            self.system.clone(),
+            self.horizon,
+            self.feedthrough,
+            Objective::L1Sum {
+                terms: rob.terms.clone(),
+                constant: rob.constant,
+            },
+            vec![],
+        )?)
+    }
+
     /// The error model and task of this problem as a certificate specification.
     pub fn certificate_spec(&self) -> CertificateSpec {
         CertificateSpec {
@@ -726,17 +743,7 @@ fn best(evals: &[(f64, Eval)]) -> (usize, f64) {
 /// Explain why no `gamma` is feasible: the smallest achievable left-hand side of the robustness
 /// row, and the smallest achievable `||Phi_xe||`.
 fn diagnose(problem: &RobustProblem, solves: &mut usize) -> Result<String, RobustError> {
-    let rob = problem.robustness_constraint();
-    let lhs = SynthesisProblem::new(
-        problem.system.clone(),
-        problem.horizon,
-        problem.feedthrough,
-        Objective::L1Sum {
-            terms: rob.terms.clone(),
-            constant: rob.constant,
-        },
-        vec![],
-    )?;
+    let lhs = problem.row_minimum_program()?;
     let s = synthesize(&lhs, &problem.solver)?;
     *solves += 1;
     if !s.status.has_solution() {
