@@ -16,6 +16,7 @@
 pub mod closed_loop;
 pub mod controller;
 pub mod error;
+pub mod feedforward;
 pub mod infinite_horizon;
 pub mod lqg;
 pub mod matrix;
@@ -28,6 +29,7 @@ pub mod system;
 pub use closed_loop::{closed_loop, closed_loop_spectral_radius, h2_cost, ClosedLoop};
 pub use controller::{Controller, StateSpaceController};
 pub use error::LtiError;
+pub use feedforward::{FeedforwardPlan, TwoDofController};
 pub use infinite_horizon::{
     closed_loop_norms, BoundedNorm, ClosedLoopNormError, InfiniteHorizonNorms, NormSettings,
 };
