@@ -124,79 +124,44 @@ struct ModelArgs {
     tracking_states: Option<Vec<usize>>,
 }
 
-/// The certificate specification of `certify`/`audit`: a config's `[robust]` table, or the flags.
+impl ModelArgs {
+    /// The values as the front door takes them.
+    fn values(&self) -> sightline_front::spec::ModelArgs {
+        sightline_front::spec::ModelArgs {
+            slope: self.slope,
+            r0: self.r0,
+            radius: self.radius,
+            delta_ref: self.delta_ref,
+            r_ref: self.r_ref,
+            tracking_states: self.tracking_states.clone(),
+        }
+    }
+}
+
+/// [`sightline_front::spec::certificate_spec`] of the flags.
 fn certificate_spec(
     config: Option<&PathBuf>,
     model: &ModelArgs,
     nominal_closeness: Option<f64>,
 ) -> Result<sightline_robust::CertificateSpec, CliError> {
-    use sightline_robust::{CertificateSpec, ClosenessSpec};
-    if let Some(p) = config {
-        let cfg = Config::from_path(p)?;
-        let rb = cfg.robust.ok_or_else(|| {
-            CliError::invalid(
-                "robust",
-                format!("{} has no [robust] table with the error model", p.display()),
-            )
-        })?;
-        return Ok(CertificateSpec {
-            slope: rb.slope,
-            r0: rb.r0,
-            radius: rb.radius,
-            closeness: ClosenessSpec::Waypoint {
-                delta_ref: rb.delta_ref,
-                r_ref: rb.r_ref,
-            },
-            tracking_states: rb.tracking_states,
-        });
-    }
-    let need = |v: Option<f64>, name: &str| {
-        v.ok_or_else(|| {
-            CliError::Usage(format!(
-                "--{name} is required (or give --config with a [robust] table)"
-            ))
-        })
-    };
-    let closeness = match (model.delta_ref, model.r_ref, nominal_closeness) {
-        (Some(delta_ref), Some(r_ref), None) => ClosenessSpec::Waypoint { delta_ref, r_ref },
-        (None, None, Some(c)) => ClosenessSpec::Given {
-            nominal_closeness: c,
-        },
-        _ => {
-            return Err(CliError::Usage(
-                "give either --delta-ref and --r-ref (waypoint tracking, Prop. 4.3) or --nominal-closeness"
-                    .into(),
-            ))
-        }
-    };
-    Ok(CertificateSpec {
-        slope: need(model.slope, "slope")?,
-        r0: need(model.r0, "r0")?,
-        radius: need(model.radius, "radius")?,
-        closeness,
-        tracking_states: model.tracking_states.clone(),
-    })
+    sightline_front::spec::certificate_spec(
+        config.map(PathBuf::as_path),
+        &model.values(),
+        nominal_closeness,
+    )
 }
 
-/// [`certificate_spec`] when `--config` or any model flag is given; `None` otherwise (the
-/// command then uses the specification stored in the controller file).
+/// [`sightline_front::spec::given_spec`] of the flags.
 fn given_spec(
     config: Option<&PathBuf>,
     model: &ModelArgs,
     nominal_closeness: Option<f64>,
 ) -> Result<Option<sightline_robust::CertificateSpec>, CliError> {
-    let given = model.slope.is_some()
-        || model.r0.is_some()
-        || model.radius.is_some()
-        || model.delta_ref.is_some()
-        || model.r_ref.is_some()
-        || model.tracking_states.is_some()
-        || nominal_closeness.is_some();
-    if config.is_some() || given {
-        certificate_spec(config, model, nominal_closeness).map(Some)
-    } else {
-        Ok(None)
-    }
+    sightline_front::spec::given_spec(
+        config.map(PathBuf::as_path),
+        &model.values(),
+        nominal_closeness,
+    )
 }
 
 #[derive(Subcommand)]

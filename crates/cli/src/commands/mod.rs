@@ -1,17 +1,12 @@
 //! The subcommands.
 
-pub mod audit;
 pub mod bench;
-pub mod certify;
 pub mod cnn;
-pub mod controller_file;
-pub mod design;
-pub mod export;
 pub mod necessity;
-pub mod reduce;
 pub mod regimes;
 pub mod render;
-pub mod robust;
 pub mod serve;
-pub mod ss_file;
-pub mod synth;
+
+pub use sightline_front::{
+    audit, certify, controller_file, design, export, reduce, robust, ss_file, synth,
+};

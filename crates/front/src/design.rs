@@ -20,9 +20,9 @@
 //! perception error is assumed to depend on and the rows of `Phi_xe` the certificate uses (for
 //! the waypoint plant of Section 5, the positions: `tracking_states = [0, 2]`).
 
-use crate::commands::{export, robust::RobustReport, synth};
 use crate::config::{Config, ConfigFile, CostTable, ObjectiveName, SynthesisTable, SystemTable};
 use crate::{exit, CliError};
+use crate::{export, robust::RobustReport, synth};
 use ndarray::{ArrayD, IxDyn};
 use serde::{Deserialize, Serialize};
 use sightline_robust::fit::{
@@ -1446,7 +1446,7 @@ pub fn run(a: &DesignArgs) -> Result<Outcome, CliError> {
             files.push(npz);
             // The certificate, recomputed from the saved file as `certify` does.
             let spec: CertificateSpec = problem.certificate_spec();
-            let cert = crate::commands::certify::run(&json, Some(spec))?;
+            let cert = crate::certify::run(&json, Some(spec))?;
             let p = tmp.join("certificate.json");
             crate::fsutil::write_atomic(&p, &json_text(&cert))?;
             files.push(p);

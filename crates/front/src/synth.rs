@@ -188,7 +188,7 @@ pub fn save_controller(
     write_atomic(path, text.as_bytes())
 }
 
-/// Read a controller file and validate it completely ([`crate::commands::controller_file`]).
+/// Read a controller file and validate it completely ([`crate::controller_file`]).
 pub fn load_controller(path: &std::path::Path) -> Result<ControllerFile, CliError> {
     let text = std::fs::read_to_string(path).map_err(|source| CliError::Read {
         path: path.display().to_string(),
@@ -209,7 +209,7 @@ pub fn load_controller(path: &std::path::Path) -> Result<ControllerFile, CliErro
             ),
         });
     }
-    crate::commands::controller_file::validate(&file)?;
+    crate::controller_file::validate(&file)?;
     Ok(file)
 }
 

@@ -1,7 +1,7 @@
 //! `sightline audit`: an adversarial search against the certificate of a saved controller
 //! (library: `sightline_robust::audit`).
 
-use crate::commands::ss_file::{certify_state_space, load_any, AnyController};
+use crate::ss_file::{certify_state_space, load_any, AnyController};
 use crate::{exit, CliError};
 use sightline_lti::response::closed_loop_responses;
 use sightline_robust::{audit, audit_taps, AuditReport, AuditSettings, CertificateSpec};

@@ -1,6 +1,6 @@
 //! `sightline certify`: Theorem 4.1 for a saved controller and an error model.
 
-use crate::commands::ss_file::{certify_state_space, load_any, AnyController, SpecSource};
+use crate::ss_file::{certify_state_space, load_any, AnyController, SpecSource};
 use crate::CliError;
 use serde::{Deserialize, Serialize};
 use sightline_lti::infinite_horizon::InfiniteHorizonNorms;

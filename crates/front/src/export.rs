@@ -1,8 +1,8 @@
 //! `--save`: the controller JSON file and, next to it, `controller.npz` for numpy /
 //! python-control (see `sightline_deploy::export` for the arrays).
 
-use crate::commands::synth::ControllerFile;
 use crate::fsutil::write_atomic;
+use crate::synth::ControllerFile;
 use crate::CliError;
 use sightline_deploy::export::{controller_npz, DenseRealisation};
 use std::path::{Path, PathBuf};
@@ -45,6 +45,6 @@ pub fn save_npz(path: &Path, file: &ControllerFile) -> Result<(), CliError> {
 /// Write the npz export of the controller file just saved at `json` to `npz`: the npz is made
 /// from the file as any reader sees it (loaded and checked by `load_controller`).
 pub fn save_npz_beside(json: &Path, npz: &Path) -> Result<(), CliError> {
-    let file = crate::commands::synth::load_controller(json)?;
+    let file = crate::synth::load_controller(json)?;
     save_npz(npz, &file)
 }

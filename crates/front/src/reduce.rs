@@ -15,9 +15,9 @@
 //! sequences, `max_k ||x_k^r - x_k||_inf <= deviation.phi_xw ||H w||_inf + deviation.phi_xe
 //! ||e||_inf` (the `closed_loop_deviation` of the report).
 
-use crate::commands::export::save_paths;
-use crate::commands::ss_file::{certify_state_space, load_any, new_file, save, AnyController};
+use crate::export::save_paths;
 use crate::fsutil::write_atomic;
+use crate::ss_file::{certify_state_space, load_any, new_file, save, AnyController};
 use crate::CliError;
 use serde::{Deserialize, Serialize};
 use sightline_deploy::export::{controller_npz, DenseRealisation};

@@ -8,8 +8,8 @@
 //! plant (shapes, finiteness), the realisation's shapes against it (`B_K` `n_K x p`, `C_K`
 //! `m x n_K`, `D_K` `m x p`), finite entries. Failures are exit code 2 naming the field.
 
-use crate::commands::synth::{ControllerFile, CONVENTIONS};
 use crate::fsutil::write_atomic;
+use crate::synth::{ControllerFile, CONVENTIONS};
 use crate::CliError;
 use serde::{Deserialize, Serialize};
 use sightline_lti::infinite_horizon::{
@@ -214,9 +214,9 @@ pub fn load_any(path: &Path) -> Result<AnyController, CliError> {
         )));
     }
     match version {
-        Some(1) => Ok(AnyController::Fir(Box::new(
-            crate::commands::synth::load_controller(path)?,
-        ))),
+        Some(1) => Ok(AnyController::Fir(Box::new(crate::synth::load_controller(
+            path,
+        )?))),
         Some(2) => {
             let mut file: StateSpaceFile =
                 serde_json::from_value(value).map_err(|e| parse(e.to_string()))?;

@@ -17,7 +17,7 @@
 //! Failures are [`CliError::Invalid`] naming the field (exit code 2): a file that fails any check
 //! is never certified or audited.
 
-use crate::commands::synth::ControllerFile;
+use crate::synth::ControllerFile;
 use crate::CliError;
 use sightline_lti::{Mat, StateSpace};
 use sightline_sls::realize::SparseMatrix;
