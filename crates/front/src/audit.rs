@@ -2,7 +2,7 @@
 //! (library: `sightline_robust::audit`).
 
 use crate::ss_file::{certify_state_space, load_any, AnyController};
-use crate::{exit, CliError};
+use crate::{CliError, Verdict};
 use sightline_lti::response::closed_loop_responses;
 use sightline_robust::{audit, audit_taps, AuditReport, AuditSettings, CertificateSpec};
 
@@ -11,9 +11,6 @@ use sightline_robust::{audit, audit_taps, AuditReport, AuditSettings, Certificat
 pub fn default_state_space_steps(norm_horizon: usize) -> usize {
     2 * norm_horizon.clamp(1, 200) + 1
 }
-
-/// Exit code 6: the audit found a violation of a certified bound (a bug in the certificate).
-pub const VIOLATION: i32 = 6;
 
 /// Audit a saved controller (validated first) against `spec`, or, when `None`, against the
 /// specification stored in the file.
@@ -60,12 +57,13 @@ pub fn run(
     }
 }
 
-/// Exit code of an audit: 0 without a violation, [`VIOLATION`] with one.
-pub fn exit_code(r: &AuditReport) -> i32 {
+/// The verdict of an audit: [`Verdict::Violation`] when it found a sequence that breaks a
+/// certified bound (a bug in the certificate), [`Verdict::Ok`] otherwise.
+pub fn verdict(r: &AuditReport) -> Verdict {
     if r.violation {
-        VIOLATION
+        Verdict::Violation
     } else {
-        exit::OK
+        Verdict::Ok
     }
 }
 

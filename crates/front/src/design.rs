@@ -21,8 +21,8 @@
 //! the waypoint plant of Section 5, the positions: `tracking_states = [0, 2]`).
 
 use crate::config::{Config, ConfigFile, CostTable, ObjectiveName, SynthesisTable, SystemTable};
-use crate::{exit, CliError};
 use crate::{export, robust::RobustReport, synth};
+use crate::{CliError, Verdict};
 use ndarray::{ArrayD, IxDyn};
 use serde::{Deserialize, Serialize};
 use sightline_robust::fit::{
@@ -45,7 +45,59 @@ use std::path::{Path, PathBuf};
 /// `error_model.radius_candidates`), in the units of the tracked states.
 pub const DEFAULT_RADIUS_CANDIDATES: [f64; 5] = [0.1, 0.2, 0.3, 0.5, 0.75];
 
-/// The command line of `design`.
+/// The radius `r` of the error model: chosen by the radius rule, or given.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Radius {
+    /// The candidate of `[design] radius_candidates` with the smallest `gamma_min`.
+    #[default]
+    Auto,
+    /// This radius (a finite number > 0, in the units of the tracked states).
+    Given(f64),
+}
+
+impl std::str::FromStr for Radius {
+    type Err = CliError;
+    /// `auto` or a number (`--radius`); the number is checked when the design starts.
+    fn from_str(s: &str) -> Result<Self, CliError> {
+        match s {
+            "auto" => Ok(Radius::Auto),
+            _ => s.parse::<f64>().map(Radius::Given).map_err(|_| {
+                bad(
+                    "--radius",
+                    format!("= {s}; expected a finite radius > 0 or `auto`"),
+                )
+            }),
+        }
+    }
+}
+
+impl Serialize for Radius {
+    /// `"auto"` or the number.
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Radius::Auto => s.serialize_str("auto"),
+            Radius::Given(r) => s.serialize_f64(*r),
+        }
+    }
+}
+
+/// The objective of `--objective`: `l1` (robust L1) or `lqg` (robust LQG, squared H2; `h2` is
+/// accepted as well).
+///
+/// # Errors
+///
+/// Any other name, as [`CliError::Usage`].
+pub fn parse_objective(name: &str) -> Result<RobustObjective, CliError> {
+    match name {
+        "l1" => Ok(RobustObjective::L1),
+        "lqg" | "h2" => Ok(RobustObjective::H2),
+        o => Err(CliError::Usage(format!(
+            "--objective {o}: expected l1 (robust L1) or lqg (robust LQG, squared H2)"
+        ))),
+    }
+}
+
+/// What `design` is asked for (the `sightline design` command line, typed).
 #[derive(Debug, Clone)]
 pub struct DesignArgs {
     /// SYSTEM.toml.
@@ -60,10 +112,11 @@ pub struct DesignArgs {
     pub delta_ref: Option<f64>,
     /// `--r-ref`.
     pub r_ref: Option<f64>,
-    /// `--radius R` or `auto` (default `auto`).
-    pub radius: Option<String>,
-    /// `l1` or `lqg` (default: `[synthesis] objective` of SYSTEM.toml, `h2` meaning `lqg`).
-    pub objective: Option<String>,
+    /// The radius `r` of the error model (`--radius R` or `auto`; default [`Radius::Auto`]).
+    pub radius: Radius,
+    /// Robust L1 or robust LQG (default: `[synthesis] objective` of SYSTEM.toml, `h2` meaning
+    /// LQG); [`parse_objective`] reads `l1` / `lqg`.
+    pub objective: Option<RobustObjective>,
     /// `--horizon T` (default `[synthesis] horizon`).
     pub horizon: Option<usize>,
     /// Output directory.
@@ -593,18 +646,12 @@ fn read_inputs(a: &DesignArgs) -> Result<Inputs, CliError> {
     if let Some(t) = a.horizon {
         synthesis.horizon = t;
     }
-    let objective = match a.objective.as_deref() {
+    let objective = match a.objective {
         None => match synthesis.objective {
             ObjectiveName::L1 => RobustObjective::L1,
             ObjectiveName::H2 => RobustObjective::H2,
         },
-        Some("l1") => RobustObjective::L1,
-        Some("lqg") | Some("h2") => RobustObjective::H2,
-        Some(o) => {
-            return Err(CliError::Usage(format!(
-                "--objective {o}: expected l1 (robust L1) or lqg (robust LQG, squared H2)"
-            )))
-        }
+        Some(o) => o,
     };
     synthesis.objective = match objective {
         RobustObjective::L1 => ObjectiveName::L1,
@@ -678,8 +725,8 @@ fn read_inputs(a: &DesignArgs) -> Result<Inputs, CliError> {
             ));
         }
     }
-    let rule = match a.radius.as_deref() {
-        None | Some("auto") => {
+    let rule = match a.radius {
+        Radius::Auto => {
             if d.radius_candidates.is_empty() {
                 return Err(bad(
                     "design.radius_candidates",
@@ -698,15 +745,13 @@ fn read_inputs(a: &DesignArgs) -> Result<Inputs, CliError> {
             }
             RadiusRule::Auto(d.radius_candidates.clone())
         }
-        Some(s) => match s.parse::<f64>() {
-            Ok(r) if r.is_finite() && r > 0.0 => RadiusRule::Given(r),
-            _ => {
-                return Err(bad(
-                    "--radius",
-                    format!("= {s}; expected a finite radius > 0 or `auto`"),
-                ))
-            }
-        },
+        Radius::Given(r) if r.is_finite() && r > 0.0 => RadiusRule::Given(r),
+        Radius::Given(r) => {
+            return Err(bad(
+                "--radius",
+                format!("= {r}; expected a finite radius > 0 or `auto`"),
+            ))
+        }
     };
     // The task: a reference file, or both numbers.
     let task_flags = match (&a.reference, a.delta_ref, a.r_ref) {
@@ -830,8 +875,8 @@ pub struct Outcome {
     pub summary: DesignSummary,
     /// `error_model.json`.
     pub error_model: ErrorModelFile,
-    /// Exit code.
-    pub code: i32,
+    /// Certified, not certified, infeasible or not solved.
+    pub verdict: Verdict,
 }
 
 fn robust_problem(inp: &Inputs, model: ErrorModel, task: &TaskBounds) -> RobustProblem {
@@ -1000,15 +1045,15 @@ fn compute(inp: &Inputs) -> Result<(Outcome, Option<Found>, Profile), CliError> 
     let certified = certificate
         .as_ref()
         .is_some_and(|c| c.verdict.is_certified());
-    let (outcome, code) = match syn.status {
-        SynthesisStatus::Optimal if certified => ("certified", exit::OK),
-        SynthesisStatus::Optimal => ("not_certified", exit::NOT_CERTIFIED),
+    let (outcome, verdict) = match syn.status {
+        SynthesisStatus::Optimal if certified => ("certified", Verdict::Ok),
+        SynthesisStatus::Optimal => ("not_certified", Verdict::NotCertified),
         SynthesisStatus::Infeasible | SynthesisStatus::Unbounded => {
-            ("infeasible", exit::INFEASIBLE)
+            ("infeasible", Verdict::Infeasible)
         }
-        _ => ("not_solved", exit::NOT_SOLVED),
+        _ => ("not_solved", Verdict::NotSolved),
     };
-    let diagnosis = if code == exit::INFEASIBLE {
+    let diagnosis = if verdict == Verdict::Infeasible {
         Some(diagnose(inp, &fitted, &task)?)
     } else {
         None
@@ -1113,7 +1158,7 @@ fn compute(inp: &Inputs) -> Result<(Outcome, Option<Found>, Profile), CliError> 
         Outcome {
             summary,
             error_model,
-            code,
+            verdict,
         },
         synthesis,
         profile,
@@ -1387,7 +1432,7 @@ pub fn summary_text(s: &DesignSummary, em: &ErrorModelFile) -> String {
     t
 }
 
-/// Runs `design` and writes `DIR` (complete or absent). Returns the summary and the exit code.
+/// Runs `design` and writes `DIR` (complete or absent). Returns the summary and the verdict.
 pub fn run(a: &DesignArgs) -> Result<Outcome, CliError> {
     let started = std::time::SystemTime::now();
     let t0 = std::time::Instant::now();

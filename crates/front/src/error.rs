@@ -1,11 +1,65 @@
-//! Errors of the command-line layer.
+//! Errors of the front door, each with its [`ErrorKind`].
+//!
+//! Numerical outcomes (infeasible, not solved, not certified) are not errors: they are a
+//! [`Verdict`] carried with the result. An error says what input was wrong (and how to fix it)
+//! or which file could not be read or written; [`Error::kind`] tells a front end which of the
+//! two it is, without matching nested variants.
 
-use crate::exit;
+/// The name the command line and older code use for [`Error`].
+pub use Error as CliError;
+
+/// What kind of failure an [`Error`] or a [`Verdict`] is: the classes a front end reports
+/// (the `sightline` exit codes, the Python exception classes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum ErrorKind {
+    /// Bad input: an unreadable or invalid config or data file, an invalid value, a bad
+    /// combination of options. The message names the offending value and the fix.
+    BadInput,
+    /// The specification is infeasible: no controller meets it.
+    Infeasible,
+    /// The solver did not reach the requested accuracy (iteration or time limit, numerical
+    /// trouble, or the post-solve verification failed).
+    NotSolved,
+    /// No certificate can be given (Theorem 4.1's condition does not hold).
+    NotCertified,
+    /// An output could not be written, or an internal failure.
+    Io,
+}
+
+/// The outcome of a run that completed: what a front end reports besides the results.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum Verdict {
+    /// Solved (and, where a certificate was asked for, certified).
+    Ok,
+    /// Infeasible (or unbounded): no controller meets the specification.
+    Infeasible,
+    /// The solver did not reach the requested accuracy.
+    NotSolved,
+    /// Solved, but the certificate does not hold.
+    NotCertified,
+    /// `audit` found a sequence that breaks a certified bound (the certificate is wrong).
+    Violation,
+}
+
+impl Verdict {
+    /// The verdict of a synthesis status: optimal, infeasible (or unbounded), or not solved.
+    pub fn of_status(status: sightline_sls::SynthesisStatus) -> Self {
+        use sightline_sls::SynthesisStatus;
+        match status {
+            SynthesisStatus::Optimal => Verdict::Ok,
+            SynthesisStatus::Infeasible | SynthesisStatus::Unbounded => Verdict::Infeasible,
+            _ => Verdict::NotSolved,
+        }
+    }
+}
 
 /// What can go wrong before or around a computation. Numerical outcomes are not errors.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
-pub enum CliError {
+pub enum Error {
     /// A file could not be read.
     #[error("cannot read {path}: {source}")]
     Read {
@@ -59,8 +113,8 @@ pub enum CliError {
     /// Command-line usage.
     #[error("{0}")]
     Usage(String),
-    /// No certificate can be given, for the stated reason (exit code 5, as `certify`'s "not
-    /// certified").
+    /// No certificate can be given, for the stated reason (kind
+    /// [`ErrorKind::NotCertified`], as `certify`'s "not certified").
     #[error("not certified: {reason}")]
     NotCertified {
         /// Why.
@@ -68,31 +122,33 @@ pub enum CliError {
     },
 }
 
-impl CliError {
-    /// Exit code for this error.
-    pub fn exit_code(&self) -> i32 {
+impl Error {
+    /// The kind of this error: [`ErrorKind::Io`] for outputs that cannot be written,
+    /// [`ErrorKind::NotCertified`] when no certificate can be given, [`ErrorKind::BadInput`]
+    /// for everything else (unreadable or invalid inputs).
+    pub fn kind(&self) -> ErrorKind {
         use sightline_report::ReportError;
         use sightline_sim::SimError;
         match self {
-            CliError::Write { .. } => exit::FAILURE,
-            CliError::NotCertified { .. } => exit::NOT_CERTIFIED,
+            Error::Write { .. } => ErrorKind::Io,
+            Error::NotCertified { .. } => ErrorKind::NotCertified,
             // An output that cannot be written (README: exit code 1), not bad input.
-            CliError::Sim(SimError::Report(
+            Error::Sim(SimError::Report(
                 ReportError::Io { .. } | ReportError::NotADirectory { .. },
             ))
-            | CliError::Sim(SimError::Vision(sightline_vision::VisionError::Io { .. })) => {
-                exit::FAILURE
+            | Error::Sim(SimError::Vision(sightline_vision::VisionError::Io { .. })) => {
+                ErrorKind::Io
             }
-            CliError::Serve(sightline_serve::ServeError::Io { .. })
-            | CliError::Serve(sightline_serve::ServeError::Mismatch { .. }) => exit::FAILURE,
-            CliError::Deploy(e) if !e.is_bad_input() => exit::FAILURE,
-            _ => exit::BAD_INPUT,
+            Error::Serve(sightline_serve::ServeError::Io { .. })
+            | Error::Serve(sightline_serve::ServeError::Mismatch { .. }) => ErrorKind::Io,
+            Error::Deploy(e) if !e.is_bad_input() => ErrorKind::Io,
+            _ => ErrorKind::BadInput,
         }
     }
 
-    /// Shorthand for [`CliError::Invalid`].
+    /// Shorthand for [`Error::Invalid`].
     pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
-        CliError::Invalid {
+        Error::Invalid {
             field: field.into(),
             message: message.into(),
         }

@@ -13,7 +13,6 @@ pub mod config;
 pub mod controller_file;
 pub mod design;
 pub mod error;
-pub mod exit;
 pub mod export;
 pub mod fsutil;
 pub mod presets;
@@ -23,4 +22,4 @@ pub mod spec;
 pub mod ss_file;
 pub mod synth;
 
-pub use error::CliError;
+pub use error::{CliError, Error, ErrorKind, Verdict};

@@ -284,9 +284,18 @@ fn row_for(
     }
 }
 
-/// Run `reduce` (module docs). Returns the report and the exit code: 0 when the reduced
-/// controller is certified, 5 when it is not (the file is still written when its loop is stable).
-pub fn run(args: &ReduceArgs) -> Result<(ReduceReport, i32), CliError> {
+/// Run `reduce` (module docs). Returns the report and the verdict: [`Verdict::Ok`] when the
+/// reduced controller is certified, [`Verdict::NotCertified`] when it is not (the file is still
+/// written when its loop is stable).
+///
+/// # Errors
+///
+/// A bad input (unreadable or invalid controller file, an order out of range, an existing
+/// output without `force`), or an output that cannot be written.
+///
+/// [`Verdict::Ok`]: crate::Verdict::Ok
+/// [`Verdict::NotCertified`]: crate::Verdict::NotCertified
+pub fn run(args: &ReduceArgs) -> Result<(ReduceReport, crate::Verdict), CliError> {
     let (json_out, npz_out) = save_paths(&args.out);
     if !args.force {
         for p in [&json_out, &npz_out] {
@@ -345,7 +354,7 @@ pub fn run(args: &ReduceArgs) -> Result<(ReduceReport, i32), CliError> {
         factor_seconds,
     };
     let Some((controller, certificate, norms)) = done else {
-        return Ok((report, crate::exit::NOT_CERTIFIED));
+        return Ok((report, crate::Verdict::NotCertified));
     };
     report.closed_loop_deviation = Some(deviation(
         &system,
@@ -384,9 +393,9 @@ pub fn run(args: &ReduceArgs) -> Result<(ReduceReport, i32), CliError> {
     report.output = Some(json_out.display().to_string());
     report.output_npz = Some(npz_out.display().to_string());
     let code = if report.certified {
-        crate::exit::OK
+        crate::Verdict::Ok
     } else {
-        crate::exit::NOT_CERTIFIED
+        crate::Verdict::NotCertified
     };
     Ok((report, code))
 }

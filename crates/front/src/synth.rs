@@ -2,7 +2,7 @@
 
 use crate::config::{Config, ObjectiveName};
 use crate::fsutil::write_atomic;
-use crate::{exit, CliError};
+use crate::CliError;
 use serde::{Deserialize, Serialize};
 use sightline_lti::{Mat, StateSpace};
 use sightline_sls::problem::{Block, NormConstraint, Objective, SynthesisProblem};
@@ -131,15 +131,6 @@ pub fn report(cfg: &Config, s: &Synthesis) -> SynthReport {
         identical_subsystems: s.diagnostics.identical_subsystems,
         constraints: s.constraints.clone(),
         diagnosis: s.diagnosis.clone(),
-    }
-}
-
-/// Exit code for a synthesis status.
-pub fn status_exit_code(status: SynthesisStatus) -> i32 {
-    match status {
-        SynthesisStatus::Optimal => exit::OK,
-        SynthesisStatus::Infeasible | SynthesisStatus::Unbounded => exit::INFEASIBLE,
-        _ => exit::NOT_SOLVED,
     }
 }
 

@@ -285,3 +285,95 @@ pub fn run_vo(queries: usize, json: bool) -> Result<i32, CliError> {
     );
     Ok(crate::exit::OK)
 }
+
+/// `sightline bench closed-loop`: the closed-loop step of the synthetic camera loop, `runs`
+/// times (the median run printed).
+pub fn closed_loop(runs: usize, json: bool) -> Result<i32, CliError> {
+    let mut results = Vec::with_capacity(runs);
+    for _ in 0..runs {
+        results.push(sightline_sim::bench_closed_loop(
+            &sightline_sim::BenchSettings::default(),
+        )?);
+    }
+    results.sort_by(|a, b| a.steps_per_second.total_cmp(&b.steps_per_second));
+    let median = &results[results.len() / 2];
+    if json {
+        println!("{}", serde_json::to_string_pretty(&results).expect("json"));
+    } else {
+        println!(
+            "closed-loop step (64x64 render + linear map + FIR controller, T = 200): median {:.0} steps/s over {} runs on {} threads ({} steps per run)",
+            median.steps_per_second,
+            runs,
+            median.threads,
+            median.steps
+        );
+        println!(
+            "  one thread, per stage: perception {:.0}/s, separable predict {:.0}/s, FIR controller {:.0}/s",
+            median.perception_per_second, median.predict_separable_per_second, median.fast_fir_per_second
+        );
+    }
+    Ok(crate::exit::OK)
+}
+
+/// `sightline bench audit`: synthesise the paper-waypoint-robust robust L1 controller, save it,
+/// and time the whole `audit` command path (read, validate, search) `runs` times.
+pub fn audit(runs: usize, json: bool) -> Result<i32, CliError> {
+    let cfg = Config::from_toml(
+        presets::preset("paper-waypoint-robust")?,
+        "preset paper-waypoint-robust",
+    )?;
+    let (r, rep) = robust::run(&cfg)?;
+    let resp = r
+        .response
+        .as_ref()
+        .ok_or_else(|| CliError::Usage("the robust synthesis did not end optimal".into()))?;
+    let dir = std::env::temp_dir().join(format!("sightline-bench-audit-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|source| CliError::Write {
+        path: dir.display().to_string(),
+        source,
+    })?;
+    let path = dir.join("robust_l1.json");
+    let value = serde_json::to_value(&rep).expect("report serialises");
+    synth::save_controller(&path, &cfg.system, resp, value)?;
+    let spec = sightline_front::spec::certificate_spec(
+        None,
+        &sightline_front::spec::ModelArgs {
+            slope: Some(0.25),
+            r0: Some(0.05),
+            radius: Some(1.0),
+            delta_ref: Some(0.01),
+            r_ref: Some(0.05),
+            tracking_states: None,
+        },
+        None,
+    )?;
+    let settings = sightline_robust::AuditSettings::default();
+    let mut times = Vec::with_capacity(runs);
+    let mut last = None;
+    for _ in 0..runs {
+        let t0 = std::time::Instant::now();
+        let a = crate::commands::audit::run(&path, Some(spec.clone()), &settings)?;
+        times.push(t0.elapsed().as_secs_f64());
+        last = Some(a);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    times.sort_by(f64::total_cmp);
+    let median = times[times.len() / 2];
+    let a = last.expect("runs >= 1");
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"case": "audit paper-waypoint-robust robust L1 (T = 200)", "runs": runs,
+                "median_seconds": median, "min_seconds": times[0], "worst_found": a.worst_found,
+                "bound": a.bound, "violation": a.violation})
+        );
+    } else {
+        println!(
+            "audit of the paper-waypoint-robust robust L1 controller (T = 200, {} steps, read + validate + 3 methods): median {median:.3} s over {runs} runs (min {:.3} s); worst_found / bound = {:.4}",
+            a.steps,
+            times[0],
+            a.worst_found / a.bound.unwrap_or(f64::NAN)
+        );
+    }
+    Ok(crate::exit::of_verdict(crate::commands::audit::verdict(&a)))
+}
