@@ -39,7 +39,7 @@ use sightline_scene::{render_into, CameraSpec, Frame, PlantToPose, Pose, Scene, 
 
 use crate::config::derived_seed;
 use crate::error::{invalid, SimError};
-use crate::pipeline::{Position, State};
+use crate::types::{Position, State};
 
 /// How the dense training frames are drawn (module docs).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -18,7 +18,7 @@ use sightline_vision::{
 };
 
 use crate::error::{invalid, SimError};
-use crate::pipeline::FailurePolicy;
+use crate::types::FailurePolicy;
 
 /// The whole experiment of Section 5 (synthetic images), stage by stage.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]

@@ -17,7 +17,7 @@ use sightline_vision::{
 use crate::config::SyntheticConfig;
 use crate::error::SimError;
 use crate::perception::RidgePixelMap;
-use crate::pipeline::Trained;
+use crate::types::Trained;
 
 /// Result of stage 1 of the synthetic experiment: the blurry-circle camera, the ridge map (with
 /// its fused separable form, the loop's perception step for noiseless images), the training

@@ -24,7 +24,7 @@ use sightline_robust::{lattice_points_in_ball, ErrorOracle};
 use crate::config::SyntheticConfig;
 use crate::data::{train_perception, TrainedPerception};
 use crate::error::SimError;
-use crate::pipeline::{Reference, State, StateErrorOracle};
+use crate::types::{Reference, State, StateErrorOracle};
 
 /// The files' contents (see the module docs).
 #[derive(Debug, Clone)]

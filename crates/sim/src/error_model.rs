@@ -45,7 +45,7 @@ use sightline_sls::{FirResponse, SolverSettings, SynthesisStatus};
 
 use crate::config::{DesignSettings, ErrorModelSettings, RolloutSettings};
 use crate::error::SimError;
-use crate::pipeline::{Position, Reference};
+use crate::types::{Position, Reference};
 
 pub use sightline_robust::fit::{RadiusCandidate, TaskBounds};
 

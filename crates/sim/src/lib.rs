@@ -43,6 +43,7 @@ pub mod report;
 pub mod rollout;
 pub mod summary;
 pub mod sweep;
+pub mod types;
 pub mod vo;
 
 use std::path::Path;

@@ -193,7 +193,7 @@ pub enum PixelImage {
     Dense(Vec<f32>),
 }
 
-impl crate::pipeline::Camera for BlurryCircleCamera {
+impl crate::types::Camera for BlurryCircleCamera {
     type Image = PixelImage;
 
     fn blank_image(&self) -> PixelImage {
@@ -217,7 +217,7 @@ impl crate::pipeline::Camera for BlurryCircleCamera {
         false
     }
 
-    fn in_view(&self, x: &crate::pipeline::State) -> bool {
+    fn in_view(&self, x: &crate::types::State) -> bool {
         let fov = self.config().fov;
         let (p0, p1) = (x[0], x[2]);
         !(p0 < fov.x[0] || p0 > fov.x[1] || p1 < fov.y[0] || p1 > fov.y[1])
@@ -225,7 +225,7 @@ impl crate::pipeline::Camera for BlurryCircleCamera {
 
     fn capture(
         &self,
-        x: &crate::pipeline::State,
+        x: &crate::types::State,
         rng: Option<&mut dyn Rng>,
         out: &mut PixelImage,
     ) -> Result<(), SimError> {
@@ -247,7 +247,7 @@ pub struct RidgePixelMap {
     pub separable: SeparableMap,
 }
 
-impl crate::pipeline::PerceptionMap<PixelImage> for RidgePixelMap {
+impl crate::types::PerceptionMap<PixelImage> for RidgePixelMap {
     type Scratch = ();
 
     fn scratch(&self) {}
@@ -257,12 +257,12 @@ impl crate::pipeline::PerceptionMap<PixelImage> for RidgePixelMap {
         &self,
         image: &PixelImage,
         _: &mut (),
-    ) -> Result<crate::pipeline::Measurement, SimError> {
+    ) -> Result<crate::types::Measurement, SimError> {
         let mut y = [0.0; 2];
         match image {
             PixelImage::Factors { gx, gy } => self.separable.predict(gx, gy, &mut y),
             PixelImage::Dense(img) => self.linear.predict(img, &mut y)?,
         }
-        Ok(crate::pipeline::Measurement::Estimate(y))
+        Ok(crate::types::Measurement::Estimate(y))
     }
 }

@@ -46,9 +46,7 @@ use sightline_robust::SafeSet;
 use crate::config::{RolloutSettings, TrackingNorm};
 use crate::controllers::LoopController;
 use crate::error::SimError;
-use crate::pipeline::{
-    Camera, FailureCounts, FailurePolicy, Measurement, PerceptionMap, Reference,
-};
+use crate::types::{Camera, FailureCounts, FailurePolicy, Measurement, PerceptionMap, Reference};
 
 /// Magnitude beyond which a state counts as diverged and the rollout stops.
 pub const DIVERGED: f64 = 1e6;
@@ -104,7 +102,7 @@ pub struct RolloutTrace {
     /// First such step.
     #[serde(default)]
     pub first_failure_at: Option<usize>,
-    /// Failures by kind ([`crate::pipeline::PerceptionFailure::key`]).
+    /// Failures by kind ([`crate::types::PerceptionFailure::key`]).
     #[serde(default)]
     pub failure_reasons: FailureCounts,
 }

@@ -106,7 +106,7 @@ pub struct ControllerSummary {
     pub perception_failure_share: Option<f64>,
     /// Failures by kind, over all rollouts.
     #[serde(default)]
-    pub failure_reasons: crate::pipeline::FailureCounts,
+    pub failure_reasons: crate::types::FailureCounts,
 }
 
 /// Type-7 quantile of a sorted, non-empty slice.
@@ -205,7 +205,7 @@ pub fn summarize_controller(
         perception_failures: traces.iter().map(|t| t.perception_failures).sum(),
         perception_failure_share: share(&|t| t.perception_failures > 0),
         failure_reasons: {
-            let mut m = crate::pipeline::FailureCounts::new();
+            let mut m = crate::types::FailureCounts::new();
             for t in traces {
                 for (k, v) in &t.failure_reasons {
                     *m.entry(k.clone()).or_insert(0) += v;

@@ -36,8 +36,8 @@ use crate::cnn::{
     CnnSeeds, CnnSettings, ErrorSplit, FrameAccuracy, PosedFrames,
 };
 use crate::error::SimError;
-use crate::pipeline::{measure_errors, FailureCounts, Measurement, PerceptionMap, Trained};
 use crate::progress::Progress;
+use crate::types::{measure_errors, FailureCounts, Measurement, PerceptionMap, Trained};
 
 /// The fitted convolutional map as a perception map of dashboard frames.
 #[derive(Debug, Clone)]
@@ -109,7 +109,7 @@ impl PerceptionMap<Frame> for CnnMap {
         Ok(if y.iter().all(|v| v.is_finite()) {
             Measurement::Estimate(y)
         } else {
-            Measurement::Failed(crate::pipeline::PerceptionFailure::NoMeasurement {
+            Measurement::Failed(crate::types::PerceptionFailure::NoMeasurement {
                 reason: "non-finite map output".into(),
             })
         })
@@ -212,7 +212,7 @@ impl DashboardMap for CnnMap {
 
         // The error model's data: training and hold-out positions at the tangent heading.
         let centre = ctx.camera.reference.centre;
-        let to_state = |x: &crate::pipeline::State| tangent_state([x[0], x[2]], centre, speed);
+        let to_state = |x: &crate::types::State| tangent_state([x[0], x[2]], centre, speed);
         let stride = data.train.len().div_ceil(s.error_model_points.max(1));
         let train_states: Vec<_> = data
             .train

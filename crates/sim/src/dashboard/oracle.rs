@@ -20,7 +20,7 @@ use sightline_scene::Frame;
 
 use super::{DashboardContext, DashboardMap, MapBuild};
 use crate::error::{invalid, SimError};
-use crate::pipeline::{Measurement, PerceptionMap, Position};
+use crate::types::{Measurement, PerceptionMap, Position};
 
 /// Settings of the oracle map (`[map.oracle]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

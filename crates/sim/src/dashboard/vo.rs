@@ -33,11 +33,11 @@ use sightline_vo::{Database, GrayImage, Intrinsics, PosedFrame, VoError, VoSetti
 
 use super::{DashboardContext, DashboardMap, MapBuild, SceneCamera};
 use crate::error::{invalid, SimError};
-use crate::pipeline::{
+use crate::progress::Progress;
+use crate::types::{
     measure_errors, Camera, FailureCounts, Measurement, PerceptionFailure, PerceptionMap, State,
     Trained,
 };
-use crate::progress::Progress;
 use crate::vo::{camera_pose, image_seed, vehicle_pose};
 
 /// Settings of the visual-odometry map (`[map.vo]`).
