@@ -3,7 +3,7 @@
 //! --width W`, ...) still work; two of its modes at once (`bench --cnn --vo`) are refused
 //! with exit code 2.
 
-use crate::commands::{bench, cnn, regimes, render, serve};
+use crate::commands::{bench, cnn, regimes, render_bench, serve};
 use crate::{exit, output, CliError};
 use std::path::PathBuf;
 
@@ -237,7 +237,9 @@ pub fn run(a: Args) -> Result<i32, CliError> {
     match what {
         What::Synth => syntheses(runs, quick, json),
         What::ClosedLoop => bench::closed_loop(runs, json),
-        What::Render(r) => render::bench_command(r.width, r.height, r.frames, r.scaling, json),
+        What::Render(r) => {
+            render_bench::bench_command(r.width, r.height, r.frames, r.scaling, json)
+        }
         What::Audit => bench::audit(runs, json),
         What::Regimes => regimes::bench(json),
         What::Vo { queries } => bench::run_vo(queries, json),

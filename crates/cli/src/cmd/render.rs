@@ -1,8 +1,8 @@
 //! `sightline render`: dashboard camera frames of the built-in street scene.
 
 use crate::args::ForceArg;
-use crate::commands::render::{self, RenderArgs};
 use crate::{exit, CliError};
+use sightline_front::render::{self, RenderArgs};
 use std::path::PathBuf;
 
 /// Render dashboard camera frames of the built-in street scene (PNG, depth, frame folders).

@@ -109,6 +109,90 @@ pub fn peak_rss_kb() -> Option<u64> {
         .ok()
 }
 
+/// A nominal synthesis of `text` as a timed case (objective and iterations as its note).
+fn nominal_case(text: String) -> impl FnMut() -> Result<(f64, String), CliError> {
+    move || {
+        let cfg = Config::from_toml(&text, "bench")?;
+        let (s, rep) = synth::run_nominal(&cfg)?;
+        if !s.status.is_optimal() {
+            return Err(CliError::invalid(
+                "bench",
+                format!("case did not solve: {}", s.status),
+            ));
+        }
+        Ok((
+            rep.objective.unwrap_or(f64::NAN),
+            format!(
+                "{} iterations, {} identical subsystems",
+                rep.iterations, rep.identical_subsystems
+            ),
+        ))
+    }
+}
+
+/// A robust synthesis (with its gamma search) of `text` as a timed case.
+fn robust_case(text: String) -> impl FnMut() -> Result<(f64, String), CliError> {
+    move || {
+        let cfg = Config::from_toml(&text, "bench")?;
+        let (r, rep) = robust::run(&cfg)?;
+        if !r.status.is_optimal() {
+            return Err(CliError::invalid(
+                "bench",
+                format!("case did not solve: {}", r.status),
+            ));
+        }
+        Ok((
+            rep.objective.unwrap_or(f64::NAN),
+            format!(
+                "gamma_min {:.8}, gamma {:.6}, {} solves",
+                rep.gamma_min.unwrap_or(f64::NAN),
+                rep.gamma.unwrap_or(f64::NAN),
+                rep.solves
+            ),
+        ))
+    }
+}
+
+/// The scaling sweeps: over `T`, without structure exploitation, over the state dimension.
+fn scaling(
+    runs: usize,
+    progress: &mut dyn FnMut(&str),
+    rows: &mut Vec<BenchRow>,
+) -> Result<(), CliError> {
+    for t in [50, 100, 200, 400, 800] {
+        let text = with(
+            presets::PAPER_WAYPOINT,
+            &[("horizon = 200", &format!("horizon = {t}"))],
+        );
+        let case = format!("nominal L1, paper-waypoint, T = {t}");
+        progress(&case);
+        rows.push(time(case, runs, nominal_case(text))?);
+    }
+    let text = with(
+        presets::PAPER_WAYPOINT,
+        &[(
+            "[synthesis]",
+            "[solver]\nexploit_structure = false\n[synthesis]",
+        )],
+    );
+    let case = "nominal L1, paper-waypoint, T = 200, without structure exploitation".to_string();
+    progress(&case);
+    rows.push(time(case, runs, nominal_case(text))?);
+    for axes in [1, 2, 3, 4] {
+        let case = format!(
+            "nominal L1, {axes}-axis double integrator with distinct axes (n = {}), T = 200",
+            2 * axes
+        );
+        progress(&case);
+        rows.push(time(
+            case,
+            runs,
+            nominal_case(distinct_axes_toml(axes, 200)),
+        )?);
+    }
+    Ok(())
+}
+
 /// Run the benchmark suite. `runs` repetitions per case; `quick` skips the scaling sweeps.
 pub fn run(
     runs: usize,
@@ -116,25 +200,6 @@ pub fn run(
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<BenchRow>, CliError> {
     let mut rows = Vec::new();
-    let nominal = |text: String| {
-        move || -> Result<(f64, String), CliError> {
-            let cfg = Config::from_toml(&text, "bench")?;
-            let (s, rep) = synth::run_nominal(&cfg)?;
-            if !s.status.is_optimal() {
-                return Err(CliError::invalid(
-                    "bench",
-                    format!("case did not solve: {}", s.status),
-                ));
-            }
-            Ok((
-                rep.objective.unwrap_or(f64::NAN),
-                format!(
-                    "{} iterations, {} identical subsystems",
-                    rep.iterations, rep.identical_subsystems
-                ),
-            ))
-        }
-    };
     for (obj, name) in [("l1", "L1"), ("h2", "H2")] {
         for ft in [false, true] {
             let text = with(
@@ -149,7 +214,7 @@ pub fn run(
                 if ft { "feedthrough" } else { "strictly proper" }
             );
             progress(&case);
-            rows.push(time(case, runs, nominal(text))?);
+            rows.push(time(case, runs, nominal_case(text))?);
         }
     }
     for (obj, name) in [("l1", "robust L1"), ("h2", "robust LQG")] {
@@ -166,57 +231,11 @@ pub fn run(
                 if ft { "feedthrough" } else { "strictly proper" }
             );
             progress(&case);
-            let f = move || -> Result<(f64, String), CliError> {
-                let cfg = Config::from_toml(&text, "bench")?;
-                let (r, rep) = robust::run(&cfg)?;
-                if !r.status.is_optimal() {
-                    return Err(CliError::invalid(
-                        "bench",
-                        format!("case did not solve: {}", r.status),
-                    ));
-                }
-                Ok((
-                    rep.objective.unwrap_or(f64::NAN),
-                    format!(
-                        "gamma_min {:.8}, gamma {:.6}, {} solves",
-                        rep.gamma_min.unwrap_or(f64::NAN),
-                        rep.gamma.unwrap_or(f64::NAN),
-                        rep.solves
-                    ),
-                ))
-            };
-            rows.push(time(case, runs, f)?);
+            rows.push(time(case, runs, robust_case(text))?);
         }
     }
     if !quick {
-        for t in [50, 100, 200, 400, 800] {
-            let text = with(
-                presets::PAPER_WAYPOINT,
-                &[("horizon = 200", &format!("horizon = {t}"))],
-            );
-            let case = format!("nominal L1, paper-waypoint, T = {t}");
-            progress(&case);
-            rows.push(time(case, runs, nominal(text))?);
-        }
-        let text = with(
-            presets::PAPER_WAYPOINT,
-            &[(
-                "[synthesis]",
-                "[solver]\nexploit_structure = false\n[synthesis]",
-            )],
-        );
-        let case =
-            "nominal L1, paper-waypoint, T = 200, without structure exploitation".to_string();
-        progress(&case);
-        rows.push(time(case, runs, nominal(text))?);
-        for axes in [1, 2, 3, 4] {
-            let case = format!(
-                "nominal L1, {axes}-axis double integrator with distinct axes (n = {}), T = 200",
-                2 * axes
-            );
-            progress(&case);
-            rows.push(time(case, runs, nominal(distinct_axes_toml(axes, 200)))?);
-        }
+        scaling(runs, progress, &mut rows)?;
     }
     Ok(rows)
 }

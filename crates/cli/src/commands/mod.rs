@@ -5,7 +5,7 @@
 pub mod bench;
 pub mod cnn;
 pub mod regimes;
-pub mod render;
+pub mod render_bench;
 pub mod serve;
 
 pub use sightline_front::{

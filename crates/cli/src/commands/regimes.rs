@@ -47,11 +47,11 @@ fn timed<F: FnOnce() -> Result<String, CliError>>(
 ) -> Result<RegimesRow, CliError> {
     sightline_sim::fixed_bound::clear_store();
     let l0 = load_1min();
-    let c0 = crate::commands::render::cpu_seconds();
+    let c0 = crate::commands::render_bench::cpu_seconds();
     let t0 = Instant::now();
     let note = f()?;
     let wall_seconds = t0.elapsed().as_secs_f64();
-    let cpu_seconds = match (c0, crate::commands::render::cpu_seconds()) {
+    let cpu_seconds = match (c0, crate::commands::render_bench::cpu_seconds()) {
         (Some(a), Some(b)) => Some(b - a),
         _ => None,
     };
