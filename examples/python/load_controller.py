@@ -11,6 +11,12 @@ x+ = plant_A x + plant_B u + plant_H w,  y = plant_C x + e,  and, for a controll
 (fir_taps = True), phi_xw, phi_xe, phi_uw, phi_ue with index t = delay (docs/CONVENTIONS.md).
 A reduced controller (sightline reduce) has no taps; --reference compares its closed loop with
 the full controller's.
+
+A two-degree-of-freedom controller (feedforward = True) also holds its plan: ff_u (L x m),
+ff_q (L x p), the start state ff_x0 and ff_period (L for a periodic plan, 0 when the last entry is
+held). It applies u(k) = ff_u[i] + C xi + D (y - ff_q[i]), xi+ = A xi + B (y - ff_q[i]) with
+i = k mod L (or min(k, L - 1)); plan_step below is that step, and the script checks that the loop
+started at ff_x0 follows ff_q.
 Needs numpy, scipy, control (python3 -m venv /tmp/pc && /tmp/pc/bin/pip install numpy scipy control).
 """
 import argparse
@@ -50,6 +56,30 @@ def impulse_taps(sys, steps):
     return np.array(taps)
 
 
+def plan_index(f, k):
+    """The plan entry used at step k (k counts steps since the start)."""
+    period = int(f["ff_period"])
+    return k % period if period > 0 else min(k, f["ff_u"].shape[0] - 1)
+
+
+def plan_step(f, xi, y, k):
+    """One step of a two-degree-of-freedom controller: (u, next xi)."""
+    i = plan_index(f, k)
+    dy = y - f["ff_q"][i]
+    return f["ff_u"][i] + f["C"] @ xi + f["D"] @ dy, f["A"] @ xi + f["B"] @ dy
+
+
+def follows_plan(f, steps):
+    """Close the loop from the plan's start state without noise: the largest |y - q|."""
+    x, xi, worst = f["ff_x0"].copy(), np.zeros(f["A"].shape[0]), 0.0
+    for k in range(steps):
+        y = f["plant_C"] @ x
+        worst = max(worst, float(np.abs(y - f["ff_q"][plan_index(f, k)]).max()))
+        u, xi = plan_step(f, xi, y, k)
+        x = f["plant_A"] @ x + f["plant_B"] @ u
+    return worst
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("npz")
@@ -77,6 +107,13 @@ def main():
         ok = ok and max(dx, du, tail) <= 1e-8 * scale
     else:
         print("no FIR taps in this file (a reduced controller)")
+    if "feedforward" in f.files and bool(f["feedforward"]):
+        steps = 3 * f["ff_u"].shape[0]
+        dev = follows_plan(f, steps)
+        scale = max(1.0, float(np.abs(f["ff_q"]).max()))
+        print(f"feedforward plan: {f['ff_u'].shape[0]} steps, period {int(f['ff_period'])}; "
+              f"max |y - q| over {steps} steps from ff_x0: {dev:.3e}")
+        ok = ok and dev <= 1e-8 * scale
     if args.reference:
         g, kf = load(args.reference)
         full, _ = closed_loop(g, kf)

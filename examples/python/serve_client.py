@@ -13,6 +13,10 @@ Everything but the controller is simulated here in numpy (needs only numpy):
     reference circle (the perception system whose errors the controller must tolerate);
   * the 2D double integrator (dt = 0.1) tracking a circle of radius 1: the controller is fed
     y - r (waypoint tracking-error form, as `sightline presets paper-waypoint` documents).
+
+A two-degree-of-freedom controller file (a feedforward plan beside the feedback) subtracts the
+plan's q(k) and adds u_ff(k) in the server: send the raw measurement y instead of y - r and start
+the plant at the plan's start state (ff_x0 in the .npz, feedforward.x_start in the JSON file).
 """
 import argparse
 import json

@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 pub mod export;
+pub mod feedforward;
 pub mod reduce;
 
 /// What can go wrong in this crate.

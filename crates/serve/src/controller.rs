@@ -7,10 +7,17 @@
 //! reduced controller) are stored densely and multiplied
 //! with four independent accumulators (contiguous loads the compiler vectorises, instead of
 //! one gather per non-zero).
+//!
+//! A two-degree-of-freedom controller ([`ServedController::with_plan`]) carries a feedforward
+//! plan and applies `u_k = u_ff(i) + C_K xi_k + D_K (y_k - q(i))`,
+//! `xi_{k+1} = A_K xi_k + B_K (y_k - q(i))`, with `i` the plan index of step `k`
+//! ([`FeedforwardPlan::index`]: `k mod P` for a periodic plan, else `min(k, L - 1)`) and `k`
+//! the steps since the last reset (or the `k` of a restored checkpoint), as
+//! [`sightline_lti::TwoDofController`] does.
 
 use crate::ServeError;
 use serde::{Deserialize, Serialize};
-use sightline_lti::{Controller, Mat};
+use sightline_lti::{Controller, FeedforwardPlan, Mat};
 use sightline_sls::realize::{SparseMatrix, SparseStateSpace};
 use std::sync::Arc;
 
@@ -198,8 +205,11 @@ pub struct ControllerState {
 #[derive(Debug, Clone)]
 pub struct ServedController {
     m: Arc<Matrices>,
+    plan: Option<Arc<FeedforwardPlan>>,
     xi: Vec<f64>,
     next: Vec<f64>,
+    /// `y - q(i)` of a two-degree-of-freedom step.
+    dy: Vec<f64>,
     k: u64,
 }
 
@@ -224,10 +234,37 @@ impl ServedController {
         check("C_K", &c, m, nk, "m x n_K (rows of D_K, columns of A_K)")?;
         Ok(Self {
             m: Arc::new(Matrices { a, b, c, d }),
+            plan: None,
             xi: vec![0.0; nk],
             next: vec![0.0; nk],
+            dy: vec![0.0; p],
             k: 0,
         })
+    }
+
+    /// The two-degree-of-freedom controller of this feedback and `plan` (module docs).
+    ///
+    /// # Errors
+    /// [`ServeError::Shape`] when the plan's widths are not `m` (inputs `u_ff`) and `p`
+    /// (outputs `q`).
+    pub fn with_plan(mut self, plan: FeedforwardPlan) -> Result<Self, ServeError> {
+        let (m, p) = (self.m(), self.p());
+        let (wu, wq) = (plan.u[0].len(), plan.y[0].len());
+        if wu != m || wq != p {
+            return Err(ServeError::Shape {
+                matrix: "feedforward plan (u_ff width x q width)",
+                rows: wu,
+                cols: wq,
+                expected: format!("{m} x {p} (the feedback's m inputs and p measurements)"),
+            });
+        }
+        self.plan = Some(Arc::new(plan));
+        Ok(self)
+    }
+
+    /// The feedforward plan of a two-degree-of-freedom controller.
+    pub fn plan(&self) -> Option<&FeedforwardPlan> {
+        self.plan.as_deref()
     }
 
     /// From the sparse realisation stored in a controller file.
@@ -309,10 +346,25 @@ impl ServedController {
     /// and `u` length `m`.
     pub fn advance(&mut self, y: &[f64], u: &mut [f64]) {
         let mm = &*self.m;
+        let (y, ff) = match &self.plan {
+            Some(plan) => {
+                let i = plan.index(usize::try_from(self.k).unwrap_or(usize::MAX));
+                for ((d, yj), qj) in self.dy.iter_mut().zip(y).zip(&plan.y[i]) {
+                    *d = yj - qj;
+                }
+                (&self.dy[..], Some(&plan.u[i]))
+            }
+            None => (y, None),
+        };
         mm.c.mul_into(&self.xi, u, false);
         mm.d.mul_into(y, u, true);
         mm.a.mul_into(&self.xi, &mut self.next, false);
         mm.b.mul_into(y, &mut self.next, true);
+        if let Some(ff) = ff {
+            for (ui, f) in u.iter_mut().zip(ff) {
+                *ui += f;
+            }
+        }
         std::mem::swap(&mut self.xi, &mut self.next);
         self.k += 1;
     }

@@ -13,7 +13,10 @@
 //!
 //! The controller is the state-space realisation `xi_{k+1} = A_K xi_k + B_K y_k`,
 //! `u_k = C_K xi_k + D_K y_k`, `xi_0 = 0` ([`ServedController`]); every connection has its own
-//! state. Malformed lines, vectors of the wrong length, non-finite numbers and unknown keys get
+//! state. A two-degree-of-freedom controller (a controller file with a feedforward plan) applies
+//! `u_k = u_ff(k) + K(y - q)(k)` instead, with `k` the step index of the reply (steps since the
+//! connection's start or its last reset; a restored checkpoint's `k`): the client sends the raw
+//! measurement `y` and starts its plant at the plan's start state. The messages are the same. Malformed lines, vectors of the wrong length, non-finite numbers and unknown keys get
 //! an error reply on that line and change nothing; the connection and the server keep running.
 //! See [`server`] for the transport and [`mod@bench`] for the throughput and ordering benchmark.
 #![warn(missing_docs)]

@@ -14,6 +14,9 @@
 //!    response: the impulse responses from a state disturbance and from a perception error,
 //!    simulated for `t = 0..=T`, equal the taps `Phi(t)` to `verify_tolerance * scale`.
 //!
+//! 5. a feedforward plan (`format_version` 3): shapes, finiteness, period, and followed by the
+//!    stored plant from its start state (`sightline_deploy::feedforward`).
+//!
 //! Failures are [`CliError::Invalid`] naming the field (exit code 2): a file that fails any check
 //! is never certified or audited.
 
@@ -122,7 +125,20 @@ pub fn validate(file: &ControllerFile) -> Result<(), CliError> {
             ));
         }
     }
-    check_realisation(file, &sys, tol, scale)
+    check_realisation(file, &sys, tol, scale)?;
+    check_feedforward(file.format_version, file.feedforward.as_ref(), &sys)
+}
+
+/// The feedforward rule of every controller file (`sightline_deploy::feedforward::check_section`)
+/// as a [`CliError::Invalid`] naming the key.
+pub fn check_feedforward(
+    format_version: u32,
+    section: Option<&sightline_deploy::feedforward::FeedforwardSection>,
+    plant: &StateSpace,
+) -> Result<(), CliError> {
+    sightline_deploy::feedforward::check_section(format_version, section, plant)
+        .map(|_| ())
+        .map_err(|e| invalid(e.field, e.message))
 }
 
 fn check_sparse(field: &str, s: &SparseMatrix, rows: usize, cols: usize) -> Result<(), CliError> {
@@ -248,6 +264,8 @@ mod tests {
         ControllerFile {
             format: "sightline-controller".into(),
             format_version: 1,
+            kind: None,
+            feedforward: None,
             conventions: String::new(),
             system: sys,
             state_space: realize(&resp),

@@ -4,7 +4,7 @@
 use crate::commands::synth::ControllerFile;
 use crate::fsutil::write_atomic;
 use crate::CliError;
-use sightline_deploy::export::{controller_npz, DenseRealisation};
+use sightline_deploy::export::{controller_npz_with_plan, DenseRealisation};
 use std::path::{Path, PathBuf};
 
 /// Where `--save PATH` puts the JSON file and the npz file: `PATH` itself for the kind its
@@ -29,7 +29,7 @@ pub fn save_npz(path: &Path, file: &ControllerFile) -> Result<(), CliError> {
         ss.ck.to_dense(),
         ss.dk.to_dense(),
     );
-    let bytes = controller_npz(
+    let bytes = controller_npz_with_plan(
         DenseRealisation {
             a: &a,
             b: &b,
@@ -38,6 +38,7 @@ pub fn save_npz(path: &Path, file: &ControllerFile) -> Result<(), CliError> {
         },
         &file.system,
         Some(&file.response),
+        file.feedforward.as_ref(),
     )?;
     write_atomic(path, &bytes)
 }

@@ -14,13 +14,18 @@
 //! `closed_loop_norms` (zero for an FIR loop beyond `T`). So for any disturbance and error
 //! sequences, `max_k ||x_k^r - x_k||_inf <= deviation.phi_xw ||H w||_inf + deviation.phi_xe
 //! ||e||_inf` (the `closed_loop_deviation` of the report).
+//!
+//! A two-degree-of-freedom controller (`u = u_ff + K(y - q)`) is reduced in its feedback `K`
+//! only: the plan is copied unchanged into the output file (and its `.npz`). The certificate
+//! and the deviation bound are those of the feedback loop, as for a controller without a plan:
+//! with `dx = x - x_plan` the plan drops out of the loop (`sightline_lti::feedforward`).
 
 use crate::commands::export::save_paths;
 use crate::commands::ss_file::{certify_state_space, load_any, new_file, save, AnyController};
 use crate::fsutil::write_atomic;
 use crate::CliError;
 use serde::{Deserialize, Serialize};
-use sightline_deploy::export::{controller_npz, DenseRealisation};
+use sightline_deploy::export::{controller_npz_with_plan, DenseRealisation};
 use sightline_deploy::reduce::{BalancedTruncation, ReduceSettings, ReduceTarget};
 use sightline_lti::infinite_horizon::InfiniteHorizonNorms;
 use sightline_lti::response::closed_loop_responses;
@@ -368,9 +373,13 @@ pub fn run(args: &ReduceArgs) -> Result<(ReduceReport, i32), CliError> {
         "closed_loop_deviation": report.closed_loop_deviation,
         "certificate": report.certificate,
     });
-    let out = new_file(&system, controller.clone(), Some(spec), provenance);
+    let mut out = new_file(&system, controller.clone(), Some(spec), provenance);
+    if let Some(ff) = file.feedforward() {
+        out.format_version = sightline_deploy::feedforward::TWO_DOF_VERSION;
+        out.feedforward = Some(ff.clone());
+    }
     save(&json_out, &out)?;
-    let bytes = controller_npz(
+    let bytes = controller_npz_with_plan(
         DenseRealisation {
             a: &controller.ak,
             b: &controller.bk,
@@ -379,6 +388,7 @@ pub fn run(args: &ReduceArgs) -> Result<(ReduceReport, i32), CliError> {
         },
         &system,
         None,
+        out.feedforward.as_ref(),
     )?;
     write_atomic(&npz_out, &bytes)?;
     report.output = Some(json_out.display().to_string());

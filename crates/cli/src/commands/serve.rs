@@ -21,6 +21,17 @@ pub fn load_served(path: &Path) -> Result<(ServedController, StateSpace), CliErr
         }
     };
     let file = any;
+    let ctrl = match file.feedforward() {
+        // Validated on load; `validate` returns the plan.
+        Some(ff) => {
+            let plan = ff
+                .validate(file.system())
+                .map_err(|e| CliError::invalid(e.field, e.message))?;
+            ctrl.with_plan(plan)
+                .map_err(|e| CliError::invalid("feedforward", format!("{}: {e}", path.display())))?
+        }
+        None => ctrl,
+    };
     if ctrl.p() != file.system().p() || ctrl.m() != file.system().m() {
         return Err(CliError::invalid(
             "state_space.dk",
@@ -46,11 +57,20 @@ pub fn run(
 ) -> Result<(), CliError> {
     let (ctrl, _) = load_served(path)?;
     let what = format!(
-        "{} (order {}, y of length {}, u of length {})",
+        "{} (order {}, y of length {}, u of length {}{})",
         path.display(),
         ctrl.order(),
         ctrl.p(),
-        ctrl.m()
+        ctrl.m(),
+        ctrl.plan().map_or_else(String::new, |p| format!(
+            "; two degrees of freedom: u = u_ff(k) + K(y - q)(k), plan of {} steps{}",
+            p.len(),
+            if p.period.is_some() {
+                ", periodic"
+            } else {
+                ", last entry held"
+            }
+        ))
     );
     match (listen, stdio) {
         (Some(addr), false) => {

@@ -7,11 +7,16 @@
 //! ([`sightline_lti::infinite_horizon::closed_loop_norms`]). Validation on load: the stored
 //! plant (shapes, finiteness), the realisation's shapes against it (`B_K` `n_K x p`, `C_K`
 //! `m x n_K`, `D_K` `m x p`), finite entries. Failures are exit code 2 naming the field.
+//!
+//! Either kind may carry a feedforward plan (a two-degree-of-freedom controller): the file then
+//! has `format_version` 3 and its `kind` (`"fir"` or `"state_space"`); see
+//! `sightline_deploy::feedforward` for the section and its checks.
 
 use crate::commands::synth::{ControllerFile, CONVENTIONS};
 use crate::fsutil::write_atomic;
 use crate::CliError;
 use serde::{Deserialize, Serialize};
+use sightline_deploy::feedforward::{FeedforwardSection, TWO_DOF_VERSION};
 use sightline_lti::infinite_horizon::{
     closed_loop_norms, ClosedLoopNormError, InfiniteHorizonNorms, NormSettings,
 };
@@ -45,6 +50,9 @@ pub struct StateSpaceFile {
     /// Where it came from (the reduction's record, for `reduce`).
     #[serde(default)]
     pub provenance: serde_json::Value,
+    /// The feedforward plan of a two-degree-of-freedom controller (version 3).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub feedforward: Option<FeedforwardSection>,
 }
 
 /// A controller file of either kind.
@@ -100,6 +108,14 @@ impl AnyController {
             })
     }
 
+    /// The feedforward plan of a two-degree-of-freedom controller (validated on load).
+    pub fn feedforward(&self) -> Option<&FeedforwardSection> {
+        match self {
+            AnyController::Fir(f) => f.feedforward.as_ref(),
+            AnyController::StateSpace(f) => f.feedforward.as_ref(),
+        }
+    }
+
     /// The dense realisation.
     pub fn realisation(&self) -> StateSpaceController {
         match self {
@@ -131,7 +147,7 @@ pub fn validate(file: &StateSpaceFile) -> Result<(), CliError> {
         return Err(invalid(
             "kind",
             format!(
-                "is '{}'; a format_version 2 file has kind \"state_space\"",
+                "is '{}'; a format_version 2 (or 3) state-space file has kind \"state_space\"",
                 file.kind
             ),
         ));
@@ -192,7 +208,11 @@ pub fn validate(file: &StateSpaceFile) -> Result<(), CliError> {
             ));
         }
     }
-    Ok(())
+    crate::commands::controller_file::check_feedforward(
+        file.format_version,
+        file.feedforward.as_ref(),
+        &sys,
+    )
 }
 
 /// Read a controller file of either kind and validate it completely.
@@ -213,11 +233,12 @@ pub fn load_any(path: &Path) -> Result<AnyController, CliError> {
             "not a sightline controller file (format '{format}'; expected \"sightline-controller\")"
         )));
     }
-    match version {
-        Some(1) => Ok(AnyController::Fir(Box::new(
+    let kind = value.get("kind").and_then(|v| v.as_str());
+    match (version, kind) {
+        (Some(1), _) | (Some(TWO_DOF_VERSION), Some("fir")) => Ok(AnyController::Fir(Box::new(
             crate::commands::synth::load_controller(path)?,
         ))),
-        Some(2) => {
+        (Some(2), _) | (Some(TWO_DOF_VERSION), Some("state_space")) => {
             let mut file: StateSpaceFile =
                 serde_json::from_value(value).map_err(|e| parse(e.to_string()))?;
             validate(&file)?;
@@ -227,8 +248,16 @@ pub fn load_any(path: &Path) -> Result<AnyController, CliError> {
                 StateSpaceController::new(k.ak.clone(), k.bk.clone(), k.ck.clone(), k.dk.clone())?;
             Ok(AnyController::StateSpace(Box::new(file)))
         }
-        other => Err(parse(format!(
-            "format_version {} is not known: this version reads 1 (FIR) and 2 (state space)",
+        (Some(TWO_DOF_VERSION), other) => Err(invalid(
+            "kind",
+            format!(
+                "is {}; a format_version 3 (two-degree-of-freedom) file has kind \"fir\" or \"state_space\"",
+                other.map_or_else(|| "missing".to_string(), |k| format!("'{k}'"))
+            ),
+        )),
+        (other, _) => Err(parse(format!(
+            "format_version {} is not known: this version reads 1 (FIR), 2 (state space) and 3 \
+             (either, with a feedforward plan)",
             other.map_or_else(|| "missing".to_string(), |v| v.to_string())
         ))),
     }
@@ -262,6 +291,7 @@ pub fn new_file(
         controller,
         certificate_spec,
         provenance,
+        feedforward: None,
     }
 }
 

@@ -4,6 +4,7 @@ use crate::config::{Config, ObjectiveName};
 use crate::fsutil::write_atomic;
 use crate::{exit, CliError};
 use serde::{Deserialize, Serialize};
+use sightline_deploy::feedforward::{FeedforwardSection, TWO_DOF_VERSION};
 use sightline_lti::{Mat, StateSpace};
 use sightline_sls::problem::{Block, NormConstraint, Objective, SynthesisProblem};
 use sightline_sls::realize::{realize, SparseStateSpace};
@@ -143,13 +144,20 @@ pub fn status_exit_code(status: SynthesisStatus) -> i32 {
     }
 }
 
-/// The controller file written by `--save` (format `sightline-controller`, version 1).
+/// The controller file written by `--save` (format `sightline-controller`, version 1; version 3
+/// with a feedforward plan, see `sightline_deploy::feedforward`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ControllerFile {
     /// Always `"sightline-controller"`.
     pub format: String,
-    /// Format version (1).
+    /// Format version (1; 3 with a feedforward plan).
     pub format_version: u32,
+    /// `"fir"` in version 3 files (absent in version 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kind: Option<String>,
+    /// The feedforward plan of a two-degree-of-freedom controller (version 3).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub feedforward: Option<FeedforwardSection>,
     /// Index conventions, in words.
     pub conventions: String,
     /// The plant the controller was designed for.
@@ -172,9 +180,27 @@ pub fn save_controller(
     resp: &FirResponse,
     summary: serde_json::Value,
 ) -> Result<(), CliError> {
+    save_controller_with_plan(path, system, resp, summary, None)
+}
+
+/// [`save_controller`] with an optional feedforward plan (a two-degree-of-freedom controller,
+/// `format_version` 3, `kind = "fir"`).
+pub fn save_controller_with_plan(
+    path: &std::path::Path,
+    system: &StateSpace,
+    resp: &FirResponse,
+    summary: serde_json::Value,
+    feedforward: Option<FeedforwardSection>,
+) -> Result<(), CliError> {
     let file = ControllerFile {
         format: "sightline-controller".into(),
-        format_version: 1,
+        format_version: if feedforward.is_some() {
+            TWO_DOF_VERSION
+        } else {
+            1
+        },
+        kind: feedforward.as_ref().map(|_| "fir".to_string()),
+        feedforward,
         conventions: CONVENTIONS.into(),
         system: system.clone(),
         response: resp.clone(),
@@ -198,13 +224,15 @@ pub fn load_controller(path: &std::path::Path) -> Result<ControllerFile, CliErro
         path: path.display().to_string(),
         message: e.to_string(),
     })?;
-    if file.format != "sightline-controller" || file.format_version != 1 {
+    let two_dof = file.format_version == TWO_DOF_VERSION && file.kind.as_deref() == Some("fir");
+    if file.format != "sightline-controller" || !(file.format_version == 1 || two_dof) {
         return Err(CliError::Parse {
             path: path.display().to_string(),
             message: format!(
                 "not a sightline-controller v1 file (format '{}', version {}); this version reads \
-                 FIR controller files (format_version 1) only: a controller whose closed loop is \
-                 not FIR cannot be certified or audited from its taps",
+                 FIR controller files (format_version 1, or 3 with kind \"fir\" and a feedforward \
+                 plan) only: a controller whose closed loop is not FIR cannot be certified or \
+                 audited from its taps",
                 file.format, file.format_version
             ),
         });
