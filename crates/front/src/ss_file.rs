@@ -12,8 +12,8 @@
 //! has `format_version` 3 and its `kind` (`"fir"` or `"state_space"`); see
 //! `sightline_deploy::feedforward` for the section and its checks.
 
-use crate::commands::synth::{ControllerFile, CONVENTIONS};
 use crate::fsutil::write_atomic;
+use crate::synth::{ControllerFile, CONVENTIONS};
 use crate::CliError;
 use serde::{Deserialize, Serialize};
 use sightline_deploy::feedforward::{FeedforwardSection, TWO_DOF_VERSION};
@@ -208,7 +208,7 @@ pub fn validate(file: &StateSpaceFile) -> Result<(), CliError> {
             ));
         }
     }
-    crate::commands::controller_file::check_feedforward(
+    crate::controller_file::check_feedforward(
         file.format_version,
         file.feedforward.as_ref(),
         &sys,
@@ -236,7 +236,7 @@ pub fn load_any(path: &Path) -> Result<AnyController, CliError> {
     let kind = value.get("kind").and_then(|v| v.as_str());
     match (version, kind) {
         (Some(1), _) | (Some(TWO_DOF_VERSION), Some("fir")) => Ok(AnyController::Fir(Box::new(
-            crate::commands::synth::load_controller(path)?,
+            crate::synth::load_controller(path)?,
         ))),
         (Some(2), _) | (Some(TWO_DOF_VERSION), Some("state_space")) => {
             let mut file: StateSpaceFile =

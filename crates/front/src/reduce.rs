@@ -20,9 +20,9 @@
 //! and the deviation bound are those of the feedback loop, as for a controller without a plan:
 //! with `dx = x - x_plan` the plan drops out of the loop (`sightline_lti::feedforward`).
 
-use crate::commands::export::save_paths;
-use crate::commands::ss_file::{certify_state_space, load_any, new_file, save, AnyController};
+use crate::export::save_paths;
 use crate::fsutil::write_atomic;
+use crate::ss_file::{certify_state_space, load_any, new_file, save, AnyController};
 use crate::CliError;
 use serde::{Deserialize, Serialize};
 use sightline_deploy::export::{controller_npz_with_plan, DenseRealisation};
