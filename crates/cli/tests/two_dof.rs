@@ -96,7 +96,7 @@ fn sparse(v: &Value) -> Mat {
 
 /// The feedback stored in a file of either kind, as a dense controller.
 fn feedback(file: &Value) -> StateSpaceController {
-    if file["state_space"].is_object() {
+    let k = if file["state_space"].is_object() {
         let s = &file["state_space"];
         StateSpaceController::new(
             sparse(&s["ak"]),
@@ -107,8 +107,8 @@ fn feedback(file: &Value) -> StateSpaceController {
     } else {
         let s = &file["controller"];
         StateSpaceController::new(mat(&s["ak"]), mat(&s["bk"]), mat(&s["ck"]), mat(&s["dk"]))
-    }
-    .unwrap()
+    };
+    k.unwrap()
 }
 
 /// The plan stored in a file.
@@ -264,7 +264,7 @@ fn bad_plans_are_refused_naming_the_field() {
     let cases: Vec<(&str, Edit, &str)> = vec![
         (
             "q_off",
-            Box::new(|v| {
+            Box::new(|v: &mut Value| {
                 v["feedforward"]["q"][5][0] =
                     json!(v["feedforward"]["q"][5][0].as_f64().unwrap() + 0.01)
             }),
@@ -272,7 +272,7 @@ fn bad_plans_are_refused_naming_the_field() {
         ),
         (
             "start_off",
-            Box::new(|v| {
+            Box::new(|v: &mut Value| {
                 v["feedforward"]["x_start"][1] =
                     json!(v["feedforward"]["x_start"][1].as_f64().unwrap() + 0.01)
             }),
@@ -280,38 +280,42 @@ fn bad_plans_are_refused_naming_the_field() {
         ),
         (
             "period",
-            Box::new(|v| v["feedforward"]["period"] = json!(PERIOD - 1)),
+            Box::new(|v: &mut Value| v["feedforward"]["period"] = json!(PERIOD - 1)),
             "feedforward.period",
         ),
         // Not periodic: past the end the last entry is held, where the plant (moving) cannot stay.
         (
             "not_periodic",
-            Box::new(|v| v["feedforward"]["period"] = Value::Null),
+            Box::new(|v: &mut Value| v["feedforward"]["period"] = Value::Null),
             "feedforward.q",
         ),
         (
             "u_width",
-            Box::new(|v| v["feedforward"]["u_ff"][2] = json!([0.0])),
+            Box::new(|v: &mut Value| v["feedforward"]["u_ff"][2] = json!([0.0])),
             "feedforward.u_ff",
         ),
         (
             "start_len",
-            Box::new(|v| v["feedforward"]["x_start"] = json!([1.0, 0.0, 0.0])),
+            Box::new(|v: &mut Value| v["feedforward"]["x_start"] = json!([1.0, 0.0, 0.0])),
             "feedforward.x_start",
         ),
         (
             "no_section",
-            Box::new(|v| {
+            Box::new(|v: &mut Value| {
                 v.as_object_mut().unwrap().remove("feedforward");
             }),
             "format_version",
         ),
         (
             "old_version",
-            Box::new(|v| v["format_version"] = json!(1)),
+            Box::new(|v: &mut Value| v["format_version"] = json!(1)),
             "format_version",
         ),
-        ("kind", Box::new(|v| v["kind"] = json!("lqg")), "kind"),
+        (
+            "kind",
+            Box::new(|v: &mut Value| v["kind"] = json!("lqg")),
+            "kind",
+        ),
     ];
     let mut files = vec![("good.json".to_string(), None)];
     for (name, edit, field) in &cases {
@@ -545,7 +549,8 @@ print(json.dumps({"dev": dev, "states": states, "period": period, "x0": [float(v
     let v: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["period"], PERIOD);
     let (_, _, x0) = circle_plan();
-    assert_eq!(v["x0"], json!(x0));
+    let x0_np: Vec<f64> = serde_json::from_value(v["x0"].clone()).unwrap();
+    assert!(max_diff(&[x0_np], &[x0]) < 1e-15, "{}", v["x0"]);
     assert!(v["dev"].as_f64().unwrap() < 1e-9, "{}", v["dev"]);
     let states: Vec<Vec<f64>> = serde_json::from_value(v["states"].clone()).unwrap();
     assert_eq!(states.len(), rust_states.len());

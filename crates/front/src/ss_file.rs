@@ -208,11 +208,7 @@ pub fn validate(file: &StateSpaceFile) -> Result<(), CliError> {
             ));
         }
     }
-    crate::controller_file::check_feedforward(
-        file.format_version,
-        file.feedforward.as_ref(),
-        &sys,
-    )
+    crate::controller_file::check_feedforward(file.format_version, file.feedforward.as_ref(), &sys)
 }
 
 /// Read a controller file of either kind and validate it completely.
@@ -234,11 +230,12 @@ pub fn load_any(path: &Path) -> Result<AnyController, CliError> {
         )));
     }
     let kind = value.get("kind").and_then(|v| v.as_str());
+    const V3: u64 = TWO_DOF_VERSION as u64;
     match (version, kind) {
-        (Some(1), _) | (Some(TWO_DOF_VERSION), Some("fir")) => Ok(AnyController::Fir(Box::new(
+        (Some(1), _) | (Some(V3), Some("fir")) => Ok(AnyController::Fir(Box::new(
             crate::synth::load_controller(path)?,
         ))),
-        (Some(2), _) | (Some(TWO_DOF_VERSION), Some("state_space")) => {
+        (Some(2), _) | (Some(V3), Some("state_space")) => {
             let mut file: StateSpaceFile =
                 serde_json::from_value(value).map_err(|e| parse(e.to_string()))?;
             validate(&file)?;
@@ -248,7 +245,7 @@ pub fn load_any(path: &Path) -> Result<AnyController, CliError> {
                 StateSpaceController::new(k.ak.clone(), k.bk.clone(), k.ck.clone(), k.dk.clone())?;
             Ok(AnyController::StateSpace(Box::new(file)))
         }
-        (Some(TWO_DOF_VERSION), other) => Err(invalid(
+        (Some(V3), other) => Err(invalid(
             "kind",
             format!(
                 "is {}; a format_version 3 (two-degree-of-freedom) file has kind \"fir\" or \"state_space\"",

@@ -249,8 +249,11 @@ impl ServedController {
     /// (outputs `q`).
     pub fn with_plan(mut self, plan: FeedforwardPlan) -> Result<Self, ServeError> {
         let (m, p) = (self.m(), self.p());
-        let (wu, wq) = (plan.u[0].len(), plan.y[0].len());
-        if wu != m || wq != p {
+        let (wu, wq) = (
+            plan.u.first().map_or(0, Vec::len),
+            plan.y.first().map_or(0, Vec::len),
+        );
+        if wu != m || wq != p || plan.u.len() != plan.y.len() {
             return Err(ServeError::Shape {
                 matrix: "feedforward plan (u_ff width x q width)",
                 rows: wu,
