@@ -34,6 +34,6 @@ pub mod world;
 pub use camera::{CameraSpec, Frame, Mount, Pose};
 pub use error::SceneError;
 pub use plant::{pose_from_state, PlantToPose};
-pub use recording::{Intrinsics, RecordedPose, Recording};
+pub use recording::{FramePattern, Intrinsics, RecordedPose, Recording};
 pub use render::{render, render_into};
 pub use world::{ReferenceLoop, Scene, SceneSettings};

@@ -6,8 +6,14 @@
 //! DIR/poses.csv         frame,x,y,z,roll,pitch,yaw   one row per frame
 //! DIR/intrinsics.json   {"width": 800, "height": 600, "fx": 400, "fy": 400, "cx": 400, "cy": 300,
 //!                        "mount": {"forward": 1.6, "up": 1.7}}
-//! DIR/frame_00000.png   one PNG per row of poses.csv: frame_{frame:05}.png (RGB or greyscale)
+//! DIR/frame_00000.png   one image per row of poses.csv: frame_{frame:05}.png (RGB or greyscale)
 //! ```
+//!
+//! **Frame names.** `intrinsics.json` may give `"frame_pattern"`, a printf-style name with one
+//! `%d` conversion for the frame number, optionally zero-padded to a width (`%05d`, `%06d`), and
+//! nothing else variable: the default is `frame_%05d.png`; CARLA's own tutorial
+//! (`image.save_to_disk('%06d.png' % image.frame)`) is `"%06d.png"`. Frames may be **PNG or
+//! JPEG**, told apart by their contents (the magic bytes), not by the extension.
 //!
 //! `poses.csv` holds the **camera's** world transform for each frame exactly as CARLA's Python
 //! API reports a `carla.Transform` (`sensor.get_transform()`, or `image.transform` in a camera
@@ -24,7 +30,7 @@
 //! is the image centre, as in CARLA. `mount` defaults to CARLA's dashboard mount.
 //!
 //! [`Recording::open`] checks everything before returning (every row parses and is finite,
-//! frame numbers are unique, every image exists, is a PNG and has the declared size: its header
+//! frame numbers are unique, every image exists, is a PNG or JPEG and has the declared size: its header
 //! is read, not its pixels); any problem is a typed [`SceneError`] and nothing is returned.
 //! [`Recording::load`] decodes one frame when it is needed, so a long recording does not have to
 //! fit in memory.
@@ -43,9 +49,109 @@ pub const INTRINSICS_FILE: &str = "intrinsics.json";
 /// Header of `poses.csv`.
 pub const POSES_HEADER: &str = "frame,x,y,z,roll,pitch,yaw";
 
+/// The default frame-name pattern (`frame_00000.png`, ...).
+pub const DEFAULT_FRAME_PATTERN: &str = "frame_%05d.png";
+
 /// The image file name of frame `n`: `frame_{n:05}.png`.
 pub fn frame_file_name(n: u64) -> String {
     format!("frame_{n:05}.png")
+}
+
+/// A frame-name pattern: a printf-style name with exactly one `%d` conversion, optionally
+/// zero-padded (`%05d`), for the frame number (`%%` is a literal `%`). Written by hand: the
+/// pattern is this one conversion, not a formatting language.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FramePattern {
+    text: String,
+    prefix: String,
+    width: usize,
+    suffix: String,
+}
+
+impl FramePattern {
+    /// Parses `text` (`frame_%05d.png`, `%06d.png`, `%d.jpg`); the error says what is wrong.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let mut prefix = String::new();
+        let mut suffix = String::new();
+        let mut width = None;
+        let mut chars = text.chars().peekable();
+        while let Some(c) = chars.next() {
+            let out = if width.is_none() {
+                &mut prefix
+            } else {
+                &mut suffix
+            };
+            if c != '%' {
+                out.push(c);
+                continue;
+            }
+            if chars.peek() == Some(&'%') {
+                chars.next();
+                out.push('%');
+                continue;
+            }
+            let mut digits = String::new();
+            while let Some(d) = chars.peek().filter(|d| d.is_ascii_digit()) {
+                digits.push(*d);
+                chars.next();
+            }
+            if chars.next() != Some('d') {
+                return Err(format!(
+                    "frame_pattern `{text}`: only %d or %0Nd (the frame number) may follow a %"
+                ));
+            }
+            if width.is_some() {
+                return Err(format!(
+                    "frame_pattern `{text}` has two %d conversions; it needs exactly one"
+                ));
+            }
+            if !digits.is_empty() && !digits.starts_with('0') {
+                // `%5d` pads with spaces in printf: not a usable file name.
+                return Err(format!(
+                    "frame_pattern `{text}`: pad with zeros (%0{digits}d), not spaces"
+                ));
+            }
+            let w: usize = if digits.is_empty() {
+                0
+            } else {
+                digits.parse().map_err(|_| format!("frame_pattern `{text}`: bad width"))?
+            };
+            if w > 20 {
+                return Err(format!("frame_pattern `{text}`: width {w} is more than 20 digits"));
+            }
+            width = Some(w);
+        }
+        let width = width.ok_or_else(|| {
+            format!("frame_pattern `{text}` has no %d for the frame number (e.g. %06d.png)")
+        })?;
+        if prefix.contains('/') || suffix.contains('/') || prefix.contains('\\') {
+            return Err(format!(
+                "frame_pattern `{text}`: a file name in the folder, without directories"
+            ));
+        }
+        Ok(Self {
+            text: text.to_string(),
+            prefix,
+            width,
+            suffix,
+        })
+    }
+
+    /// The pattern as written.
+    pub fn as_str(&self) -> &str {
+        &self.text
+    }
+
+    /// The file name of frame `n`.
+    pub fn name(&self, n: u64) -> String {
+        format!("{}{n:0w$}{}", self.prefix, self.suffix, w = self.width)
+    }
+}
+
+impl Default for FramePattern {
+    fn default() -> Self {
+        Self::parse(DEFAULT_FRAME_PATTERN).expect("the default pattern parses")
+    }
 }
 
 /// `intrinsics.json` as written (all fields) and as read (`fov` instead of the focal lengths
@@ -75,6 +181,9 @@ pub struct Intrinsics {
     /// Camera mount on the vehicle.
     #[serde(default)]
     pub mount: Mount,
+    /// Frame-name pattern ([`FramePattern`]; default `frame_%05d.png`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame_pattern: Option<String>,
 }
 
 impl Intrinsics {
@@ -89,6 +198,7 @@ impl Intrinsics {
             cy: Some(camera.cy),
             fov: Some(camera.horizontal_fov_degrees()),
             mount: camera.mount,
+            frame_pattern: None,
         }
     }
 
@@ -171,6 +281,22 @@ pub struct Recording {
     dir: PathBuf,
     camera: CameraSpec,
     poses: Vec<RecordedPose>,
+    pattern: FramePattern,
+}
+
+/// PNG or JPEG, from the file's first bytes.
+fn image_format(path: &Path, head: &[u8]) -> Result<image::ImageFormat, SceneError> {
+    match image::guess_format(head) {
+        Ok(f @ (image::ImageFormat::Png | image::ImageFormat::Jpeg)) => Ok(f),
+        Ok(other) => Err(SceneError::Image {
+            path: path.to_path_buf(),
+            message: format!("{other:?} image; frames must be PNG or JPEG"),
+        }),
+        Err(e) => Err(SceneError::Image {
+            path: path.to_path_buf(),
+            message: format!("not a PNG or JPEG image ({e})"),
+        }),
+    }
 }
 
 impl Recording {
@@ -188,18 +314,36 @@ impl Recording {
             path: ipath.clone(),
             message,
         })?;
+        let pattern = match &intr.frame_pattern {
+            Some(p) => FramePattern::parse(p).map_err(|message| SceneError::Intrinsics {
+                path: ipath.clone(),
+                message,
+            })?,
+            None => FramePattern::default(),
+        };
         let ppath = dir.join(POSES_FILE);
         let text = fs::read_to_string(&ppath).map_err(SceneError::io("read", &ppath))?;
         let poses = parse_poses(&ppath, &text, &camera)?;
         for p in &poses {
-            let f = dir.join(frame_file_name(p.frame));
+            let f = dir.join(pattern.name(p.frame));
             if !f.is_file() {
                 return Err(SceneError::MissingFrame {
                     frame: p.frame,
                     path: f,
                 });
             }
-            let (w, h) = image::image_dimensions(&f).map_err(|e| SceneError::Image {
+            let mut head = [0u8; 16];
+            let n = {
+                use std::io::Read;
+                let mut file = fs::File::open(&f).map_err(SceneError::io("read", &f))?;
+                file.read(&mut head).map_err(SceneError::io("read", &f))?
+            };
+            let format = image_format(&f, &head[..n])?;
+            let reader = image::io::Reader::with_format(
+                std::io::BufReader::new(fs::File::open(&f).map_err(SceneError::io("read", &f))?),
+                format,
+            );
+            let (w, h) = reader.into_dimensions().map_err(|e| SceneError::Image {
                 path: f.clone(),
                 message: e.to_string(),
             })?;
@@ -213,7 +357,12 @@ impl Recording {
                 });
             }
         }
-        Ok(Self { dir, camera, poses })
+        Ok(Self {
+            dir,
+            camera,
+            poses,
+            pattern,
+        })
     }
 
     /// The folder.
@@ -224,6 +373,11 @@ impl Recording {
     /// The camera (from `intrinsics.json`).
     pub fn camera(&self) -> &CameraSpec {
         &self.camera
+    }
+
+    /// The frame-name pattern (from `intrinsics.json`).
+    pub fn frame_pattern(&self) -> &FramePattern {
+        &self.pattern
     }
 
     /// The poses, in the order of `poses.csv`.
@@ -251,9 +405,10 @@ impl Recording {
                 format!("the recording has {} frames", self.poses.len()),
             )
         })?;
-        let path = self.dir.join(frame_file_name(p.frame));
+        let path = self.dir.join(self.pattern.name(p.frame));
         let bytes = fs::read(&path).map_err(SceneError::io("read", &path))?;
-        let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
+        let format = image_format(&path, &bytes[..bytes.len().min(16)])?;
+        let img = image::load_from_memory_with_format(&bytes, format)
             .map_err(|e| SceneError::Image {
                 path: path.clone(),
                 message: e.to_string(),
