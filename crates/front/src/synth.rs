@@ -2,7 +2,7 @@
 
 use crate::config::{Config, ObjectiveName};
 use crate::fsutil::write_atomic;
-use crate::{exit, CliError};
+use crate::CliError;
 use serde::{Deserialize, Serialize};
 use sightline_lti::{Mat, StateSpace};
 use sightline_sls::problem::{Block, NormConstraint, Objective, SynthesisProblem};
@@ -134,15 +134,6 @@ pub fn report(cfg: &Config, s: &Synthesis) -> SynthReport {
     }
 }
 
-/// Exit code for a synthesis status.
-pub fn status_exit_code(status: SynthesisStatus) -> i32 {
-    match status {
-        SynthesisStatus::Optimal => exit::OK,
-        SynthesisStatus::Infeasible | SynthesisStatus::Unbounded => exit::INFEASIBLE,
-        _ => exit::NOT_SOLVED,
-    }
-}
-
 /// The controller file written by `--save` (format `sightline-controller`, version 1).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ControllerFile {
@@ -188,7 +179,7 @@ pub fn save_controller(
     write_atomic(path, text.as_bytes())
 }
 
-/// Read a controller file and validate it completely ([`crate::commands::controller_file`]).
+/// Read a controller file and validate it completely ([`crate::controller_file`]).
 pub fn load_controller(path: &std::path::Path) -> Result<ControllerFile, CliError> {
     let text = std::fs::read_to_string(path).map_err(|source| CliError::Read {
         path: path.display().to_string(),
@@ -209,7 +200,7 @@ pub fn load_controller(path: &std::path::Path) -> Result<ControllerFile, CliErro
             ),
         });
     }
-    crate::commands::controller_file::validate(&file)?;
+    crate::controller_file::validate(&file)?;
     Ok(file)
 }
 
