@@ -64,6 +64,7 @@ __all__ = [
     "load",
     "load_map",
     "open_recording",
+    "render",
     "reproduce",
     "PerceptionMap",
     "Recording",
@@ -448,19 +449,19 @@ class Controller:
         with tempfile.TemporaryDirectory() as tmp:
             src = self._file(tmp)
             dst = Path(out) if out is not None else Path(tmp) / "reduced.json"
-            code, rep = _sightline.reduce_file(
+            verdict, rep = _sightline.reduce_file(
                 os.fspath(src), os.fspath(dst), order, tolerance, _spec_json(error_model), force
             )
             if not dst.exists():
-                e = NotCertified(f"reduce wrote no controller (exit code {code})")
+                e = NotCertified(f"reduce wrote no controller ({verdict})")
                 e.report_json = rep
                 raise e
             reduced = Controller.load(dst)
             reduced.report = json.loads(rep)
             if out is None:
                 reduced._path = None
-            if code == 5:
-                e = NotCertified("the reduced controller is not certified")
+            if verdict != "ok":
+                e = NotCertified(f"the reduced controller is not certified ({verdict})")
                 e.report_json = rep
                 e.controller = reduced
                 raise e
@@ -780,9 +781,10 @@ class Design:
     Attributes
     ----------
     certified : bool
-        Whether the controller is certified (exit code 0).
-    exit_code : int
-        The command line's exit code for this outcome (0, 3, 4 or 5).
+        Whether a controller was found and certified.
+    verdict : str
+        ``"ok"``, ``"not_certified"``, ``"infeasible"`` or ``"not_solved"`` (the command line's
+        exit codes 0, 5, 3, 4).
     summary : dict
         ``summary.json``.
     error_model : dict
@@ -794,7 +796,7 @@ class Design:
     """
 
     certified: bool
-    exit_code: int
+    verdict: str
     summary: Dict[str, Any]
     error_model: Dict[str, Any]
     controller: Optional[Controller]
@@ -894,7 +896,7 @@ def design(
     Returns
     -------
     Design
-        Not certified or infeasible outcomes are returned too (``exit_code`` 3, 4, 5) with the
+        Not certified, infeasible or unsolved outcomes are returned too (``verdict``), with the
         diagnosis in ``summary``.
 
     Raises
@@ -923,7 +925,7 @@ def design(
         out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="sightline-design-"))
         if out is None:
             force = True
-        code, summary = _sightline.design_files(
+        verdict, summary = _sightline.design_files(
             os.fspath(sys_path),
             os.fspath(train_path),
             None if samples_path is None else os.fspath(samples_path),
@@ -941,8 +943,8 @@ def design(
     em_path = out_dir / "error_model.json"
     em = json.loads(em_path.read_text()) if em_path.exists() else {}
     return Design(
-        certified=code == 0,
-        exit_code=code,
+        certified=verdict == "ok",
+        verdict=verdict,
         summary=json.loads(summary) if summary else {},
         error_model=em,
         controller=controller,
@@ -1194,3 +1196,33 @@ def reproduce(
         force,
     )
     return json.loads(text)
+
+
+def render(
+    x: float,
+    y: float,
+    yaw_degrees: float,
+    width: int = 800,
+    height: int = 600,
+    scene_seed: int = 0,
+):
+    """A dashboard frame of the built-in town from a vehicle pose (``sightline render --pose``).
+
+    Parameters
+    ----------
+    x, y : float
+        Vehicle position (metres; ``x`` east, ``y`` north).
+    yaw_degrees : float
+        Heading, counter-clockwise from ``+x``.
+    width, height : int
+        Image size (90 degrees horizontal field of view).
+    scene_seed : int
+        Seed of the procedural town.
+
+    Returns
+    -------
+    rgb : numpy.ndarray, shape (height, width, 3), uint8
+    depth : numpy.ndarray, shape (height, width), float32
+        Metres along the optical axis, ``inf`` for sky.
+    """
+    return _sightline.render(float(x), float(y), float(yaw_degrees), int(width), int(height), int(scene_seed))

@@ -22,8 +22,7 @@ def _raises(field, **change):
 def test_wrong_shape():
     A, B, C, H = paper_waypoint()
     msg = _raises("B", B=np.zeros((3, 2)))
-    assert "shape" in msg
-    assert "3x2" in msg or "(3, 2)" in msg
+    assert "3 rows, expected 4" in msg
     _raises("A", A=np.zeros((4, 3)))
     _raises("C", C=np.zeros((2, 5)))
     _raises("A", A=np.zeros(4))  # one dimension
@@ -79,7 +78,7 @@ def test_bad_values_name_their_field():
     assert "horizon" in str(e.value)
     with pytest.raises(sightline.BadInput) as e:
         sightline.synthesize(A, B, C, H, horizon=10, Q=-np.eye(4))
-    assert e.value.field == "Q"
+    assert "cost.q" in str(e.value)  # the config field behind Q
 
 
 def test_fit_error_model_bad_arrays():

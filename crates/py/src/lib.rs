@@ -15,17 +15,18 @@
 use std::path::{Path, PathBuf};
 
 use ndarray::{Array2, Array3};
-use numpy::{PyArray2, PyArray3, PyArrayDyn, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
+use numpy::{
+    PyArray2, PyArray3, PyArrayDyn, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::{PyException, PyOSError};
 use pyo3::prelude::*;
 
-use sightline::commands::ss_file::{certify_state_space, load_any, AnyController};
-use sightline::commands::{design, export, reduce, robust, synth};
-use sightline::config::{
+use sightline_front::config::{
     Config, ConfigFile, CostTable, NoiseTable, ObjectiveName, RobustTable, SynthesisTable,
     SystemTable,
 };
-use sightline::CliError;
+use sightline_front::ss_file::{certify_state_space, load_any, AnyController};
+use sightline_front::{design, export, reduce, robust, synth, CliError, ErrorKind, Verdict};
 use sightline_lti::Mat;
 use sightline_robust::{certify_response, AuditSettings, CertificateSpec};
 use sightline_sls::{FirResponse, SynthesisStatus};
@@ -91,15 +92,25 @@ fn field_of(e: &CliError) -> Option<String> {
     }
 }
 
-/// A library error as the exception of its exit code.
+/// A library error as the exception of its kind.
 fn lib_err(py: Python<'_>, e: CliError) -> PyErr {
     let field = field_of(&e);
     let message = e.to_string();
-    match e.exit_code() {
-        1 => PyOSError::new_err(message),
-        5 => raise::<NotCertified>(py, message, field.as_deref(), None),
+    match e.kind() {
+        ErrorKind::Io => PyOSError::new_err(message),
+        ErrorKind::NotCertified => raise::<NotCertified>(py, message, field.as_deref(), None),
+        ErrorKind::Infeasible => raise::<Infeasible>(py, message, field.as_deref(), None),
+        ErrorKind::NotSolved => raise::<NotSolved>(py, message, field.as_deref(), None),
         _ => raise::<BadInput>(py, message, field.as_deref(), None),
     }
+}
+
+/// A verdict's name (`ok`, `infeasible`, `not_solved`, `not_certified`, `violation`).
+fn verdict_name(v: Verdict) -> String {
+    serde_json::to_value(v)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_else(|| format!("{v:?}"))
 }
 
 /// Any displayable library error of bad input.
@@ -108,7 +119,12 @@ fn lib_bad(py: Python<'_>, e: impl Into<CliError>) -> PyErr {
 }
 
 /// A synthesis status other than `optimal` as `Infeasible` or `NotSolved`, with the report.
-fn status_err(py: Python<'_>, status: SynthesisStatus, diagnosis: Option<&str>, report: String) -> PyErr {
+fn status_err(
+    py: Python<'_>,
+    status: SynthesisStatus,
+    diagnosis: Option<&str>,
+    report: String,
+) -> PyErr {
     let why = diagnosis.map(|d| format!(": {d}")).unwrap_or_default();
     match status {
         SynthesisStatus::Infeasible | SynthesisStatus::Unbounded => raise::<Infeasible>(
@@ -170,9 +186,7 @@ fn checked<'py>(
         return Err(bad_input(
             py,
             name,
-            format!(
-                "is not C-contiguous (a strided view); pass numpy.ascontiguousarray({name})"
-            ),
+            format!("is not C-contiguous (a strided view); pass numpy.ascontiguousarray({name})"),
         ));
     }
     let ro = arr.readonly();
@@ -181,7 +195,7 @@ fn checked<'py>(
         return Err(bad_input(
             py,
             name,
-            format!("entry {:?} = {v} is not a finite number", idx.slice()),
+            format!("entry {:?} = {v} is not a finite number", ndarray::Dimension::slice(&idx)),
         ));
     }
     Ok(arr.clone())
@@ -196,7 +210,9 @@ fn rows_arg(py: Python<'_>, name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<
     if r == 0 || c == 0 {
         return Err(bad_input(py, name, format!("is empty (shape ({r}, {c}))")));
     }
-    Ok((0..r).map(|i| (0..c).map(|j| v[[i, j]]).collect()).collect())
+    Ok((0..r)
+        .map(|i| (0..c).map(|j| v[[i, j]]).collect())
+        .collect())
 }
 
 fn opt_rows(
@@ -228,7 +244,10 @@ fn mat_out<'py>(py: Python<'py>, m: &Mat) -> Bound<'py, PyArray2<f64>> {
 }
 
 fn taps_out<'py>(py: Python<'py>, taps: &[Mat]) -> Bound<'py, PyArray3<f64>> {
-    let (r, c) = taps.first().map(|m| (m.nrows(), m.ncols())).unwrap_or((0, 0));
+    let (r, c) = taps
+        .first()
+        .map(|m| (m.nrows(), m.ncols()))
+        .unwrap_or((0, 0));
     let a = Array3::from_shape_fn((taps.len(), r, c), |(t, i, j)| taps[t][(i, j)]);
     PyArray3::from_owned_array(py, a)
 }
@@ -364,7 +383,7 @@ impl Controller {
                     export::save_npz_beside(&json, &npz)
                 }
                 AnyController::StateSpace(f) => {
-                    sightline::commands::ss_file::save(&json, f)?;
+                    sightline_front::ss_file::save(&json, f)?;
                     reduce_npz(&npz, f)
                 }
             }
@@ -418,7 +437,7 @@ impl Controller {
             seed,
             ..AuditSettings::default()
         };
-        let r = py.detach(|| sightline::commands::audit::run(&path, spec, &settings));
+        let r = py.detach(|| sightline_front::audit::run(&path, spec, &settings));
         let r = r.map_err(|e| lib_err(py, e))?;
         Ok(serde_json::to_string(&r).unwrap_or_default())
     }
@@ -436,10 +455,7 @@ impl Controller {
 }
 
 /// The `.npz` of a state-space controller, as `reduce` writes it.
-fn reduce_npz(
-    npz: &Path,
-    f: &sightline::commands::ss_file::StateSpaceFile,
-) -> Result<(), CliError> {
+fn reduce_npz(npz: &Path, f: &sightline_front::ss_file::StateSpaceFile) -> Result<(), CliError> {
     use sightline_deploy::export::{controller_npz, DenseRealisation};
     let k = &f.controller;
     let bytes = controller_npz(
@@ -452,7 +468,7 @@ fn reduce_npz(
         &f.system,
         None,
     )?;
-    sightline::fsutil::write_atomic(npz, &bytes)
+    sightline_front::fsutil::write_atomic(npz, &bytes)
 }
 
 // ---- synthesis ------------------------------------------------------------------------------
@@ -549,15 +565,18 @@ fn map_config_err(py: Python<'_>, e: CliError) -> PyErr {
 
 fn config_controller(py: Python<'_>, cfg: &Config) -> PyResult<Controller> {
     if cfg.robust.is_some() {
-        let (s, rep) = py
-            .detach(|| robust::run(cfg))
-            .map_err(|e| lib_err(py, e))?;
+        let (s, rep) = py.detach(|| robust::run(cfg)).map_err(|e| lib_err(py, e))?;
         let report = serde_json::to_value(&rep).unwrap_or_default();
         match s.response {
             Some(resp) if s.status == SynthesisStatus::Optimal => {
                 Ok(fir_controller(py, cfg, resp, report))
             }
-            _ => Err(status_err(py, s.status, s.diagnosis.as_deref(), report.to_string())),
+            _ => Err(status_err(
+                py,
+                s.status,
+                s.diagnosis.as_deref(),
+                report.to_string(),
+            )),
         }
     } else {
         let (s, rep) = py
@@ -568,7 +587,12 @@ fn config_controller(py: Python<'_>, cfg: &Config) -> PyResult<Controller> {
             Some(resp) if s.status == SynthesisStatus::Optimal => {
                 Ok(fir_controller(py, cfg, resp, report))
             }
-            _ => Err(status_err(py, s.status, s.diagnosis.as_deref(), report.to_string())),
+            _ => Err(status_err(
+                py,
+                s.status,
+                s.diagnosis.as_deref(),
+                report.to_string(),
+            )),
         }
     }
 }
@@ -618,7 +642,7 @@ fn synthesize(
 #[pyo3(signature = (path, preset=false))]
 fn synthesize_config(py: Python<'_>, path: &str, preset: bool) -> PyResult<Controller> {
     let cfg = if preset {
-        let text = sightline::presets::preset(path).map_err(|e| lib_err(py, e))?;
+        let text = sightline_front::presets::preset(path).map_err(|e| lib_err(py, e))?;
         Config::from_toml(text, &format!("preset {path}"))
     } else {
         Config::from_path(Path::new(path))
@@ -650,7 +674,7 @@ fn points(py: Python<'_>, name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<Ve
     let arr = checked(py, name, obj, 2)?;
     let ro = arr.readonly();
     let v = ro.as_array();
-    Ok(v.outer_iter().map(|row| row.to_vec()).collect())
+    Ok(v.outer_iter().map(|row| row.iter().copied().collect()).collect())
 }
 
 /// `(R0, S(r), r)` from training points and their errors (`sightline_robust::fit`), with the
@@ -678,11 +702,19 @@ fn fit_error_model(
         return Err(bad_input(
             py,
             "errors",
-            format!("has {} rows but states has {}; one error per training point", e.len(), x.len()),
+            format!(
+                "has {} rows but states has {}; one error per training point",
+                e.len(),
+                x.len()
+            ),
         ));
     }
     if x.is_empty() {
-        return Err(bad_input(py, "states", "has no rows; give at least one training point"));
+        return Err(bad_input(
+            py,
+            "states",
+            "has no rows; give at least one training point",
+        ));
     }
     let o: FitOptions = json_arg(py, "options", options)?;
     let select = |v: &[f64]| -> Vec<f64> {
@@ -696,7 +728,10 @@ fn fit_error_model(
             return Err(bad_input(
                 py,
                 "tracking_states",
-                format!("index {bad} is out of range for states with {} columns", x[0].len()),
+                format!(
+                    "index {bad} is out of range for states with {} columns",
+                    x[0].len()
+                ),
             ));
         }
     }
@@ -712,7 +747,10 @@ fn fit_error_model(
                     return Err(bad_input(
                         py,
                         "samples.centers",
-                        format!("entry {j} = {ci} is not the index of a training point (0 <= c < {})", x.len()),
+                        format!(
+                            "entry {j} = {ci} is not the index of a training point (0 <= c < {})",
+                            x.len()
+                        ),
                     ));
                 }
                 cu.push(ci as usize);
@@ -734,9 +772,9 @@ fn fit_error_model(
         None => RadiusRule::Auto(o.candidates.clone()),
     };
     let cfg = match (&rule, o.problem) {
-        (RadiusRule::Auto(_), Some(p)) => Some(
-            Config::from_raw(p.config, "python").map_err(|e| map_config_err(py, e))?,
-        ),
+        (RadiusRule::Auto(_), Some(p)) => {
+            Some(Config::from_raw(p.config, "python").map_err(|e| map_config_err(py, e))?)
+        }
         (RadiusRule::Auto(_), None) => {
             return Err(bad_input(
                 py,
@@ -787,7 +825,7 @@ fn fit_error_model(
 // ---- design, reduce, sweep ------------------------------------------------------------------
 
 /// `sightline design` on files (the Python layer writes the arrays it is given): returns the
-/// exit code and `summary.json` as JSON text; the outputs are in `out`.
+/// verdict and `summary.json` as JSON text; the outputs are in `out`.
 #[pyfunction]
 #[pyo3(signature = (system, data, samples, reference, delta_ref, r_ref, radius, objective, horizon, out, force))]
 #[allow(clippy::too_many_arguments)]
@@ -804,7 +842,16 @@ fn design_files(
     horizon: Option<usize>,
     out: PathBuf,
     force: bool,
-) -> PyResult<(i32, String)> {
+) -> PyResult<(String, String)> {
+    let radius: design::Radius = match radius {
+        Some(r) => r.parse().map_err(|e| lib_err(py, e))?,
+        None => design::Radius::Auto,
+    };
+    let objective = objective
+        .as_deref()
+        .map(design::parse_objective)
+        .transpose()
+        .map_err(|e| lib_err(py, e))?;
     let args = design::DesignArgs {
         system,
         data,
@@ -819,12 +866,14 @@ fn design_files(
         force,
         command_line: vec!["sightline (python) design".into()],
     };
-    let outcome = py.detach(|| design::run(&args)).map_err(|e| lib_err(py, e))?;
+    let outcome = py
+        .detach(|| design::run(&args))
+        .map_err(|e| lib_err(py, e))?;
     let summary = std::fs::read_to_string(out.join("summary.json")).unwrap_or_default();
-    Ok((outcome.code, summary))
+    Ok((verdict_name(outcome.verdict), summary))
 }
 
-/// `sightline reduce` (`order` or `tolerance`): exit code and `--json` as JSON text.
+/// `sightline reduce` (`order` or `tolerance`): the verdict and `--json` as JSON text.
 #[pyfunction]
 #[pyo3(signature = (input, out, order=None, tolerance=None, spec_json=None, force=false))]
 fn reduce_file(
@@ -835,7 +884,7 @@ fn reduce_file(
     tolerance: Option<f64>,
     spec_json: Option<&str>,
     force: bool,
-) -> PyResult<(i32, String)> {
+) -> PyResult<(String, String)> {
     use sightline_deploy::reduce::ReduceTarget;
     let target = match (order, tolerance) {
         (Some(k), None) => ReduceTarget::Order(k),
@@ -859,8 +908,13 @@ fn reduce_file(
         table: Vec::new(),
         spec,
     };
-    let (rep, code) = py.detach(|| reduce::run(&args)).map_err(|e| lib_err(py, e))?;
-    Ok((code, serde_json::to_string(&rep).unwrap_or_default()))
+    let (rep, verdict) = py
+        .detach(|| reduce::run(&args))
+        .map_err(|e| lib_err(py, e))?;
+    Ok((
+        verdict_name(verdict),
+        serde_json::to_string(&rep).unwrap_or_default(),
+    ))
 }
 
 /// Number of cells of a sweep file (every cell validated, as `sweep` does before any work).
@@ -890,7 +944,13 @@ fn sweep_run(
     let o = py
         .detach(|| -> Result<_, sightline_sim::SimError> {
             let plan = sweep::SweepPlan::load(&config)?;
-            sweep::run_sweep(&plan, shard, &out, force, vec!["sightline (python) sweep".into()])
+            sweep::run_sweep(
+                &plan,
+                shard,
+                &out,
+                force,
+                vec!["sightline (python) sweep".into()],
+            )
         })
         .map_err(|e| lib_bad(py, e))?;
     Ok(o.cells)
@@ -934,7 +994,8 @@ fn reproduce(
     let text = config
         .as_ref()
         .map(|p| {
-            std::fs::read_to_string(p).map_err(|e| bad_input(py, "config", format!("{}: {e}", p.display())))
+            std::fs::read_to_string(p)
+                .map_err(|e| bad_input(py, "config", format!("{}: {e}", p.display())))
         })
         .transpose()?;
     let opts = RunOptions {
@@ -946,7 +1007,11 @@ fn reproduce(
     match experiment {
         "synthetic" => {
             if map.is_some() {
-                return Err(bad_input(py, "map", "only the dashboard experiment has a map"));
+                return Err(bad_input(
+                    py,
+                    "map",
+                    "only the dashboard experiment has a map",
+                ));
             }
             let mut cfg = match &text {
                 Some(t) => SyntheticConfig::from_toml_str(t).map_err(sim)?,
@@ -1100,7 +1165,11 @@ impl PerceptionMap {
 /// An image's pixels (any shape with `len` entries, float64, finite, C order).
 fn image_pixels(py: Python<'_>, image: &Bound<'_, PyAny>, len: usize) -> PyResult<Vec<f64>> {
     let Ok(untyped) = image.cast::<PyUntypedArray>() else {
-        return Err(bad_input(py, "image", "expected a numpy.ndarray of float64"));
+        return Err(bad_input(
+            py,
+            "image",
+            "expected a numpy.ndarray of float64",
+        ));
     };
     let nd = untyped.ndim();
     let arr = checked(py, "image", image, nd)?;
@@ -1110,7 +1179,11 @@ fn image_pixels(py: Python<'_>, image: &Bound<'_, PyAny>, len: usize) -> PyResul
         return Err(bad_input(
             py,
             "image",
-            format!("has {} pixels (shape {:?}); the map takes {len}", v.len(), v.shape()),
+            format!(
+                "has {} pixels (shape {:?}); the map takes {len}",
+                v.len(),
+                v.shape()
+            ),
         ));
     }
     Ok(v.iter().copied().collect())
@@ -1124,7 +1197,11 @@ fn image_pixels(py: Python<'_>, image: &Bound<'_, PyAny>, len: usize) -> PyResul
 fn open_recording(
     py: Python<'_>,
     dir: PathBuf,
-) -> PyResult<((u32, u32, f64, f64, f64, f64), String, Vec<(u64, f64, f64, f64)>)> {
+) -> PyResult<(
+    (u32, u32, f64, f64, f64, f64),
+    String,
+    Vec<(u64, f64, f64, f64)>,
+)> {
     let rec = py
         .detach(|| sightline_scene::Recording::open(&dir))
         .map_err(|e| bad_input(py, "dir", e))?;
@@ -1138,6 +1215,45 @@ fn open_recording(
     Ok(((c.width, c.height, c.fx, c.fy, c.cx, c.cy), pattern, poses))
 }
 
+/// A dashboard frame of the built-in town (`sightline render --pose X,Y,YAW`): `(H, W, 3)`
+/// uint8 RGB and the `(H, W)` float32 depth along the optical axis (metres, `inf` for sky).
+#[pyfunction]
+#[pyo3(signature = (x, y, yaw_degrees, width=800, height=600, scene_seed=0))]
+fn render<'py>(
+    py: Python<'py>,
+    x: f64,
+    y: f64,
+    yaw_degrees: f64,
+    width: u32,
+    height: u32,
+    scene_seed: u64,
+) -> PyResult<(Bound<'py, PyArray3<u8>>, Bound<'py, PyArray2<f32>>)> {
+    for (name, v) in [("x", x), ("y", y), ("yaw_degrees", yaw_degrees)] {
+        if !v.is_finite() {
+            return Err(bad_input(py, name, format!("= {v} is not a finite number")));
+        }
+    }
+    let frame = py
+        .detach(|| {
+            let scene = sightline_scene::Scene::generate(
+                scene_seed,
+                &sightline_scene::SceneSettings::default(),
+            )?;
+            let cam = sightline_scene::CameraSpec::carla_dashboard(width, height);
+            cam.validate()?;
+            let pose = sightline_scene::Pose::new(x, y, yaw_degrees.to_radians());
+            sightline_scene::render(&scene, &cam, &pose)
+        })
+        .map_err(|e| bad_input(py, "width", e))?;
+    let (w, h) = (frame.width as usize, frame.height as usize);
+    let rgb = Array3::from_shape_vec((h, w, 3), frame.rgb).map_err(|e| bad_input(py, "width", e))?;
+    let depth = Array2::from_shape_vec((h, w), frame.depth).map_err(|e| bad_input(py, "width", e))?;
+    Ok((
+        PyArray3::from_owned_array(py, rgb),
+        PyArray2::from_owned_array(py, depth),
+    ))
+}
+
 /// Frame `i` of a recorded folder as an `(H, W, 3)` uint8 RGB array.
 #[pyfunction]
 fn recording_frame<'py>(
@@ -1149,9 +1265,27 @@ fn recording_frame<'py>(
         .detach(|| sightline_scene::Recording::open(&dir).and_then(|r| r.load(i)))
         .map_err(|e| bad_input(py, "dir", e))?;
     let (w, h) = (frame.width as usize, frame.height as usize);
-    let a = Array3::from_shape_vec((h, w, 3), frame.rgb)
-        .map_err(|e| bad_input(py, "dir", e))?;
+    let a = Array3::from_shape_vec((h, w, 3), frame.rgb).map_err(|e| bad_input(py, "dir", e))?;
     Ok(PyArray3::from_owned_array(py, a))
+}
+
+/// Seconds of `runs` library calls from Rust (`sightline_front::synth::run_nominal` on the
+/// config at `path`, the same call `synthesize` makes), with no Python in the loop: the
+/// reference of the Python-overhead benchmark (`tools/bench_python.py`).
+#[pyfunction]
+fn bench_synth_rust(py: Python<'_>, path: PathBuf, runs: usize) -> PyResult<Vec<f64>> {
+    let cfg = Config::from_path(&path).map_err(|e| lib_err(py, e))?;
+    py.detach(|| {
+        (0..runs)
+            .map(|_| {
+                let t = std::time::Instant::now();
+                let r = synth::run_nominal(&cfg);
+                let dt = t.elapsed().as_secs_f64();
+                r.map(|_| dt)
+            })
+            .collect::<Result<Vec<f64>, CliError>>()
+    })
+    .map_err(|e| lib_err(py, e))
 }
 
 #[pymodule]
@@ -1166,6 +1300,7 @@ fn _sightline(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PerceptionMap>()?;
     m.add_function(wrap_pyfunction!(open_recording, m)?)?;
     m.add_function(wrap_pyfunction!(recording_frame, m)?)?;
+    m.add_function(wrap_pyfunction!(render, m)?)?;
     m.add_function(wrap_pyfunction!(synthesize, m)?)?;
     m.add_function(wrap_pyfunction!(synthesize_config, m)?)?;
     m.add_function(wrap_pyfunction!(fit_error_model, m)?)?;
@@ -1175,6 +1310,7 @@ fn _sightline(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sweep_run, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_merge, m)?)?;
     m.add_function(wrap_pyfunction!(reproduce, m)?)?;
+    m.add_function(wrap_pyfunction!(bench_synth_rust, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

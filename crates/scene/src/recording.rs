@@ -114,10 +114,14 @@ impl FramePattern {
             let w: usize = if digits.is_empty() {
                 0
             } else {
-                digits.parse().map_err(|_| format!("frame_pattern `{text}`: bad width"))?
+                digits
+                    .parse()
+                    .map_err(|_| format!("frame_pattern `{text}`: bad width"))?
             };
             if w > 20 {
-                return Err(format!("frame_pattern `{text}`: width {w} is more than 20 digits"));
+                return Err(format!(
+                    "frame_pattern `{text}`: width {w} is more than 20 digits"
+                ));
             }
             width = Some(w);
         }
@@ -156,7 +160,7 @@ impl Default for FramePattern {
 
 /// `intrinsics.json` as written (all fields) and as read (`fov` instead of the focal lengths
 /// and principal point is accepted too).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Intrinsics {
     /// Image width (pixels).

@@ -28,10 +28,26 @@ fn patterns_name_frames_as_printf_does() {
     assert_eq!(p.name(42), "000042.png");
     assert_eq!(p.name(1234567), "1234567.png");
     assert_eq!(FramePattern::default().name(3), "frame_00003.png");
-    assert_eq!(FramePattern::parse("img_%d.jpg").unwrap().name(7), "img_7.jpg");
-    assert_eq!(FramePattern::parse("100%%_%03d.png").unwrap().name(5), "100%_005.png");
-    assert_eq!(FramePattern::parse("%06d.png").unwrap().as_str(), "%06d.png");
-    for bad in ["frame.png", "%d_%d.png", "%5d.png", "%s.png", "dir/%06d.png", "%"] {
+    assert_eq!(
+        FramePattern::parse("img_%d.jpg").unwrap().name(7),
+        "img_7.jpg"
+    );
+    assert_eq!(
+        FramePattern::parse("100%%_%03d.png").unwrap().name(5),
+        "100%_005.png"
+    );
+    assert_eq!(
+        FramePattern::parse("%06d.png").unwrap().as_str(),
+        "%06d.png"
+    );
+    for bad in [
+        "frame.png",
+        "%d_%d.png",
+        "%5d.png",
+        "%s.png",
+        "dir/%06d.png",
+        "%",
+    ] {
         assert!(FramePattern::parse(bad).is_err(), "{bad} was accepted");
     }
 }
@@ -46,7 +62,11 @@ fn carla_names_and_jpeg_frames_load() {
         (1042, Pose::new(0.8, 0.02, 0.05)),
     ];
     fs::write(dir.path().join(POSES_FILE), poses_csv(&cam, &poses)).unwrap();
-    fs::write(dir.path().join(INTRINSICS_FILE), intrinsics(&cam, "%06d.png")).unwrap();
+    fs::write(
+        dir.path().join(INTRINSICS_FILE),
+        intrinsics(&cam, "%06d.png"),
+    )
+    .unwrap();
     let mut want = Vec::new();
     for (i, (n, p)) in poses.iter().enumerate() {
         let f = render(&scene, &cam, p).unwrap();
@@ -98,7 +118,11 @@ fn bad_patterns_missing_and_foreign_frames_are_typed_errors() {
     assert!(matches!(e, SceneError::Intrinsics { .. }), "{e}");
     assert!(e.to_string().contains("frame_pattern"), "{e}");
     // A valid pattern whose file is absent: MissingFrame names the CARLA-style name.
-    fs::write(dir.path().join(INTRINSICS_FILE), intrinsics(&cam, "%06d.jpg")).unwrap();
+    fs::write(
+        dir.path().join(INTRINSICS_FILE),
+        intrinsics(&cam, "%06d.jpg"),
+    )
+    .unwrap();
     let e = open_err(dir.path());
     assert!(
         matches!(&e, SceneError::MissingFrame { frame: 7, path } if path.ends_with("000007.jpg")),
