@@ -31,6 +31,9 @@
 //!    [`fit`] fits the model from plain data (the radius rule, slopes from measured samples, the
 //!    waypoint task); [`limits`] says how far an infeasible program is from feasibility (the
 //!    largest slope and reference distance it admits).
+//!    [`reference`]: the known-reference and two-degree-of-freedom certificates (`nu(Phi)` in
+//!    place of the waypoint bound), the two-degree-of-freedom program, and the double
+//!    integrator's structural bounds `||[I 0] Phi_xw H|| >= 6`, `||C Phi_xe|| >= 1 + 6/(T-3)`.
 //! 6. **Audit** ([`mod@audit`]): an adversarial search for disturbance and error sequences inside
 //!    the theorem's assumptions that tries to break a certificate.
 //! 7. **Necessity** ([`necessity`], Section 4.4): the double-integrator example where the
@@ -49,6 +52,7 @@ pub mod index;
 pub mod limits;
 pub mod necessity;
 pub mod norm;
+pub mod reference;
 pub mod safe_set;
 pub mod slope;
 pub mod synthesis;
@@ -62,6 +66,12 @@ pub use dataset::ErrorDataset;
 pub use error::RobustError;
 pub use index::{Neighbour, PointIndex};
 pub use norm::Norm;
+pub use reference::{
+    assign_nearest, certify_closeness, certify_response_two_dof, known_reference_closeness,
+    known_reference_nominal, plan_closeness, plan_positions, position_error_gain_lower_bound,
+    two_dof_surrogate, two_dof_synthesis, ClosenessBound, KnownReference, PlanTrajectory,
+    ReferenceCertificate, StartSet, TwoDofSynthesis, WAYPOINT_LAG_LOWER_BOUND,
+};
 pub use safe_set::{bin_profile, ProfileBin, ProfilePoint, SafeSet};
 pub use slope::{
     estimate_slope, estimate_slope_from_samples, grid_points_per_ball, lattice_points_in_ball,
