@@ -369,6 +369,11 @@ pub struct ErrorModelSettings {
     pub test_points: usize,
     /// Bin width (world units) of the binned maximum in the error profile \[0.02\].
     pub profile_bin_width: f64,
+    /// The largest radius the task admits (world units) \[omitted: no limit\]: radius candidates
+    /// above it are dropped and a given `radius` above it is refused. A certificate whose state
+    /// bound `B <= r` exceeds what the task tolerates says nothing useful; for the dashboard
+    /// the street's half-width (`camera.view_band / 2 / plant.metres_per_unit`) bounds it.
+    pub max_radius: Option<f64>,
 }
 
 impl Default for ErrorModelSettings {
@@ -383,6 +388,7 @@ impl Default for ErrorModelSettings {
             r0_floor: None,
             test_points: 2000,
             profile_bin_width: 0.02,
+            max_radius: None,
         }
     }
 }
@@ -438,6 +444,13 @@ pub struct SynthesisSettings {
     /// data-derived error model is still computed, and every design gets its Theorem 4.1
     /// certificate under it.
     pub fixed_bound: Option<FixedBoundSettings>,
+    /// Which certificate the designs are made and checked for \[waypoint: Proposition 4.3, the
+    /// paper's form\]; `known`: the known reference (waypoint designs, certificate with the
+    /// loop's nominal trajectory); `two_dof`: a feedforward plan along the reference plus
+    /// feedback, the robust designs from the two-degree-of-freedom program (needs
+    /// `rollouts.reference_offset = 0` and `rollouts.reference_noise = 0`). See
+    /// `crate::two_dof`.
+    pub certificate: crate::two_dof::CertificateForm,
 }
 
 /// Designs with a fixed bound on `||Phi_xe||` (the first version of the paper's public code):
@@ -488,6 +501,7 @@ impl Default for SynthesisSettings {
             search_flatness: 1e-4,
             iterative_refinement: true,
             fixed_bound: None,
+            certificate: crate::two_dof::CertificateForm::Waypoint,
         }
     }
 }
@@ -789,6 +803,23 @@ impl SyntheticConfig {
         }
 
         let e = &self.error_model;
+        if let Some(m) = e.max_radius {
+            positive("error_model.max_radius", m)?;
+            if let Some(rad) = e.radius.filter(|r| *r > m) {
+                return Err(invalid(
+                    "error_model.radius",
+                    rad,
+                    format!("at most error_model.max_radius = {m}"),
+                ));
+            }
+            if e.radius.is_none() && e.radius_candidates.iter().all(|r| *r > m) {
+                return Err(invalid(
+                    "error_model.radius_candidates",
+                    format!("{:?}", e.radius_candidates),
+                    format!("at least one candidate <= error_model.max_radius = {m}"),
+                ));
+            }
+        }
         if let Some(rad) = e.radius {
             positive("error_model.radius", rad)?;
         } else {
@@ -924,6 +955,7 @@ impl SyntheticConfig {
             ro.initial_position_perturbation,
         )?;
         nonneg("rollouts.reference_offset", ro.reference_offset)?;
+        crate::two_dof::check_rollouts(self.synthesis.certificate, ro)?;
         nonneg("rollouts.reference_noise", ro.reference_noise)?;
         nonneg("rollouts.initial_state_std", ro.initial_state_std)?;
         if ro.initial_state_std > 0.0 && ro.initial_position_perturbation > 0.0 {

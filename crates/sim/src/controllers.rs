@@ -24,6 +24,7 @@ use sightline_robust::Certificate;
 use sightline_sls::{FirResponse, SynthesisStatus};
 
 use crate::config::DesignSettings;
+use crate::two_dof::CertificateForm;
 use crate::error::SimError;
 use crate::error_model::{
     position_certificate, robust_problem, tracked_phi_xe_l1, ErrorModelStage,
@@ -79,6 +80,9 @@ pub enum LoopController {
     Fir(Box<FastFirController>),
     /// A state-space controller (nominal LQG).
     StateSpace(StateSpaceController),
+    /// A two-degree-of-freedom controller: `u = u_ff(k) + K(y - r)`
+    /// ([`crate::two_dof`]); the rollout starts at the plan's start state.
+    TwoDof(Box<LoopController>, crate::two_dof::Feedforward),
 }
 
 impl LoopController {
@@ -88,6 +92,20 @@ impl LoopController {
         match self {
             LoopController::Fir(c) => c.step(y, u),
             LoopController::StateSpace(c) => c.step(y, u),
+            LoopController::TwoDof(c, ff) => {
+                c.step(y, u);
+                let v = ff.u_ff[ff.k % ff.u_ff.len()];
+                u[0] += v[0];
+                u[1] += v[1];
+                ff.k += 1;
+            }
+        }
+    }
+    /// The plan's start state of a two-degree-of-freedom controller (plant coordinates).
+    pub fn plan_start(&self) -> Option<[f64; 4]> {
+        match self {
+            LoopController::TwoDof(_, ff) => Some(ff.start),
+            _ => None,
         }
     }
     /// Zero internal state.
@@ -95,6 +113,10 @@ impl LoopController {
         match self {
             LoopController::Fir(c) => c.reset(),
             LoopController::StateSpace(c) => c.reset(),
+            LoopController::TwoDof(c, ff) => {
+                c.reset();
+                ff.k = 0;
+            }
         }
     }
 }
@@ -148,6 +170,14 @@ pub struct DesignRecord {
     pub diagnosis: Option<String>,
     /// Synthesis wall time (seconds).
     pub seconds: f64,
+    /// Which certificate form `certificate` is (`waypoint` by default).
+    #[serde(default)]
+    pub form: crate::two_dof::CertificateForm,
+    /// The known-reference or two-degree-of-freedom `nu` and its terms (`None` for the
+    /// waypoint form); `certificate.nominal_closeness` is `nu`, `certificate.radius_bound` is
+    /// the certified state bound `B`.
+    #[serde(default)]
+    pub closeness: Option<sightline_robust::ClosenessBound>,
 }
 
 impl DesignRecord {
@@ -165,6 +195,199 @@ fn fir(resp: &FirResponse) -> Result<(LoopController, ChannelStructure), SimErro
 
 /// Designs one controller.
 pub fn design(
+    cfg: &DesignSettings,
+    em: &ErrorModelStage,
+    kind: ControllerKind,
+    eps_e: f64,
+) -> Result<Design, SimError> {
+    design_form(cfg, em, kind, eps_e, &FormTask::Waypoint)
+}
+
+/// The certificate form of a run with what it needs ([`crate::two_dof`]).
+#[derive(Debug, Clone)]
+pub enum FormTask {
+    /// The paper's waypoint form.
+    Waypoint,
+    /// The known reference: waypoint designs, known-reference certificates.
+    Known {
+        /// The loop's reference (one period).
+        reference: Vec<[f64; 2]>,
+        /// Start position box half-width.
+        start: f64,
+        /// Reference noise bound.
+        noise: f64,
+        /// Reference offset bound.
+        offset: f64,
+    },
+    /// Two degrees of freedom.
+    TwoDof(Box<crate::two_dof::TwoDofTask>),
+}
+
+struct Periodic<'a>(&'a [[f64; 2]]);
+impl crate::pipeline::Reference for Periodic<'_> {
+    fn at(&self, k: usize) -> crate::pipeline::Position {
+        self.0[k % self.0.len()]
+    }
+    fn period(&self) -> usize {
+        self.0.len()
+    }
+}
+
+fn slope_training(em: &ErrorModelStage) -> Vec<Vec<f64>> {
+    let d = em.safe_set.data();
+    (0..d.len()).map(|i| d.state(i).to_vec()).collect()
+}
+
+/// Replace a design's certificate by that of `form` and wrap a two-degree-of-freedom
+/// controller; the robust designs of the two-degree-of-freedom form come from its own program.
+fn apply_form(
+    mut d: Design,
+    problem: &sightline_robust::synthesis::RobustProblem,
+    form: &FormTask,
+    em: &ErrorModelStage,
+) -> Result<Design, SimError> {
+    use crate::two_dof as td;
+    match form {
+        FormTask::Waypoint => return Ok(d),
+        FormTask::Known {
+            reference,
+            start,
+            noise,
+            offset,
+        } => {
+            d.record.form = CertificateForm::Known;
+            d.record.certificate = None;
+            d.record.closeness = None;
+            // IIR designs: the known-reference nominal trajectory is computed from the FIR
+            // response only (not certified otherwise).
+            if let (Some(r), None) = (&d.response, d.controller.as_ref().and_then(state_space)) {
+                let c = td::known_certificate_fir(
+                    problem,
+                    r,
+                    &Periodic(reference),
+                    *start,
+                    *noise,
+                    *offset,
+                    &slope_training(em),
+                )?;
+                d.record.certificate = Some(c.certificate);
+                d.record.closeness = Some(c.closeness);
+            } else if d.controller.is_some() {
+                let why = "known-reference certificate of a state-space controller not computed (FIR responses only)";
+                d.record.diagnosis = Some(match d.record.diagnosis.take() {
+                    Some(m) => format!("{why}; {m}"),
+                    None => why.into(),
+                });
+            }
+        }
+        FormTask::TwoDof(task) => {
+            d.record.form = CertificateForm::TwoDof;
+            let cert = match (&d.controller, &d.response) {
+                (Some(LoopController::StateSpace(c)), _) => {
+                    td::two_dof_certificate_iir(problem, c, task)?
+                }
+                (Some(_), Some(r)) => Some(td::two_dof_certificate_fir(problem, r, task)?),
+                _ => None,
+            };
+            d.record.certificate = cert.as_ref().map(|c| c.certificate.clone());
+            d.record.closeness = cert.map(|c| c.closeness);
+            d.controller = d
+                .controller
+                .map(|c| LoopController::TwoDof(Box::new(c), td::Feedforward::of(task)));
+        }
+    }
+    Ok(d)
+}
+
+fn state_space(c: &LoopController) -> Option<&StateSpaceController> {
+    match c {
+        LoopController::StateSpace(s) => Some(s),
+        _ => None,
+    }
+}
+
+/// [`design`] for a certificate form (the robust designs of the two-degree-of-freedom form come
+/// from [`sightline_robust::reference::two_dof_synthesis`]).
+pub fn design_form(
+    cfg: &DesignSettings,
+    em: &ErrorModelStage,
+    kind: ControllerKind,
+    eps_e: f64,
+    form: &FormTask,
+) -> Result<Design, SimError> {
+    let objective = match kind {
+        ControllerKind::RobustLqg => RobustObjective::H2,
+        _ => RobustObjective::L1,
+    };
+    let problem = robust_problem(cfg, em.model, &em.task, objective)?;
+    let d = match (form, kind) {
+        (FormTask::TwoDof(task), ControllerKind::RobustL1 | ControllerKind::RobustLqg) => {
+            two_dof_design(cfg, em, kind, &problem, task)?
+        }
+        _ => design_waypoint(cfg, em, kind, eps_e)?,
+    };
+    apply_form(d, &problem, form, em)
+}
+
+fn two_dof_design(
+    cfg: &DesignSettings,
+    em: &ErrorModelStage,
+    kind: ControllerKind,
+    problem: &sightline_robust::synthesis::RobustProblem,
+    task: &crate::two_dof::TwoDofTask,
+) -> Result<Design, SimError> {
+    let eta = cfg.synthesis.design_margin;
+    let model = if eta > 0.0 {
+        ErrorModel {
+            slope: em.model.slope * (1.0 + eta),
+            r0: em.model.r0 * (1.0 + eta),
+            radius: em.model.radius * (1.0 - eta),
+        }
+    } else {
+        em.model
+    };
+    let mut design_problem = problem.clone();
+    design_problem.model = model;
+    let out = sightline_robust::reference::two_dof_synthesis(
+        &design_problem,
+        &task.plan,
+        &task.start,
+        &task.assignment,
+    )?;
+    let s = out.synthesis;
+    let (controller, structure) = match &s.response {
+        Some(r) => {
+            let (c, st) = fir(r)?;
+            (Some(c), Some(st))
+        }
+        None => (None, None),
+    };
+    Ok(Design {
+        kind,
+        record: DesignRecord {
+            kind,
+            status: s.status,
+            objective: s.objective,
+            gamma_searched: s.gamma,
+            gamma_min: s.gamma_min,
+            phi_xe_l1: s.response.as_ref().map(|r| tracked_phi_xe_l1(problem, r)),
+            phi_xe_full_l1: s.response.as_ref().map(|r| r.phi_xe_l1()),
+            search: s.search,
+            solves: Some(s.solves),
+            certificate: None,
+            eps_e: None,
+            structure,
+            diagnosis: s.diagnosis,
+            seconds: s.seconds,
+            form: CertificateForm::TwoDof,
+            closeness: None,
+        },
+        controller,
+        response: s.response,
+    })
+}
+
+fn design_waypoint(
     cfg: &DesignSettings,
     em: &ErrorModelStage,
     kind: ControllerKind,
@@ -221,6 +444,8 @@ pub fn design(
                     structure,
                     diagnosis: s.diagnosis,
                     seconds: s.seconds,
+                    form: CertificateForm::Waypoint,
+                    closeness: None,
                 },
                 controller,
                 response: s.response,
@@ -285,6 +510,8 @@ pub fn design(
                     structure,
                     diagnosis,
                     seconds: d.seconds,
+                    form: CertificateForm::Waypoint,
+                    closeness: None,
                 },
                 controller,
                 response: d.response,
@@ -298,6 +525,16 @@ pub fn design(
 pub fn design_all(
     cfg: &DesignSettings,
     em: &ErrorModelStage,
+    progress: &(dyn Fn(ControllerKind) + Sync),
+) -> Result<Vec<Design>, SimError> {
+    design_all_form(cfg, em, &FormTask::Waypoint, progress)
+}
+
+/// [`design_all`] for a certificate form ([`design_form`]).
+pub fn design_all_form(
+    cfg: &DesignSettings,
+    em: &ErrorModelStage,
+    form: &FormTask,
     progress: &(dyn Fn(ControllerKind) + Sync),
 ) -> Result<Vec<Design>, SimError> {
     let eps_e = cfg.synthesis.nominal_eps_e.unwrap_or(em.model.r0);
@@ -316,7 +553,7 @@ pub fn design_all(
         .map(|&kind| {
             let d = match cfg.synthesis.fixed_bound {
                 Some(_) => crate::fixed_bound::design(cfg, em, kind),
-                None => design(cfg, em, kind, eps_e),
+                None => design_form(cfg, em, kind, eps_e, form),
             };
             progress(kind);
             d

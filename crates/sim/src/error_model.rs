@@ -484,7 +484,13 @@ pub fn build_error_model(
     };
     let rule = match em.radius {
         Some(r) => RadiusRule::Given(r),
-        None => RadiusRule::Auto(em.radius_candidates.clone()),
+        None => RadiusRule::Auto(
+            em.radius_candidates
+                .iter()
+                .copied()
+                .filter(|r| em.max_radius.is_none_or(|m| *r <= m))
+                .collect(),
+        ),
     };
     let fitted = fit_radius(
         r0,

@@ -218,6 +218,8 @@ pub fn design(
             structure,
             diagnosis: (!notes.is_empty()).then(|| notes.join("; ")),
             seconds: t0.elapsed().as_secs_f64(),
+            form: crate::two_dof::CertificateForm::Waypoint,
+            closeness: None,
         },
         controller,
         response: s.response,

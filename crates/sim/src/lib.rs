@@ -43,6 +43,7 @@ pub mod report;
 pub mod rollout;
 pub mod summary;
 pub mod sweep;
+pub mod two_dof;
 pub mod vo;
 
 use std::path::Path;

@@ -408,7 +408,7 @@ pub struct Stages<C, M, D> {
 
 /// Stages 1-4 of `scenario` on the current rayon pool (no files written).
 pub fn run_stages<S: Scenario>(scenario: &S, progress: bool) -> Result<StagesOf<S>, SimError> {
-    use crate::controllers::{design_all, ControllerKind};
+    use crate::controllers::ControllerKind;
     use crate::error_model::{build_error_model, ErrorModelInputs};
     use crate::rollout::{run_rollouts, RolloutSetup};
     use crate::summary::{summarize_controller, GammaSource};
@@ -470,7 +470,8 @@ pub fn run_stages<S: Scenario>(scenario: &S, progress: bool) -> Result<StagesOf<
         4,
         "synthesis (robust L1, robust LQG, nominal L1, nominal LQG)",
     );
-    let designs = design_all(&core.design, &em, &|_| bar.inc(1))?;
+    let form = form_task(scenario, &core, &em)?;
+    let designs = crate::controllers::design_all_form(&core.design, &em, &form, &|_| bar.inc(1))?;
     bar.finish();
     let t_syn = t0.elapsed().as_secs_f64();
 
@@ -533,6 +534,41 @@ pub fn run_stages<S: Scenario>(scenario: &S, progress: bool) -> Result<StagesOf<
             total: t_roll,
         },
         error_model: em,
+    })
+}
+
+/// What the configured certificate form needs ([`crate::two_dof`]).
+fn form_task<S: Scenario>(
+    scenario: &S,
+    core: &CoreSettings<'_>,
+    em: &crate::error_model::ErrorModelStage,
+) -> Result<crate::controllers::FormTask, SimError> {
+    use crate::controllers::FormTask;
+    use crate::two_dof::CertificateForm;
+    let ro = core.rollouts;
+    let reference = scenario.reference();
+    Ok(match core.design.synthesis.certificate {
+        CertificateForm::Waypoint => FormTask::Waypoint,
+        CertificateForm::Known => FormTask::Known {
+            reference: (0..reference.period()).map(|k| reference.at(k)).collect(),
+            start: ro.initial_position_perturbation,
+            noise: ro.reference_noise,
+            offset: ro.reference_offset,
+        },
+        CertificateForm::TwoDof => {
+            crate::two_dof::check_rollouts(CertificateForm::TwoDof, ro)?;
+            let d = em.safe_set.data();
+            let training: Vec<Vec<f64>> = (0..d.len()).map(|i| d.state(i).to_vec()).collect();
+            FormTask::TwoDof(Box::new(crate::two_dof::two_dof_task(
+                reference,
+                core.design.dt,
+                core.design.input_scaling.gain(core.design.dt),
+                core.design.synthesis.velocity_scale,
+                core.design.synthesis.horizon,
+                ro.initial_position_perturbation,
+                &training,
+            )?))
+        }
     })
 }
 

@@ -10,7 +10,8 @@
 //! xi_{k+1} = A xi_k + B u_k                   (the true double integrator)
 //! ```
 //!
-//! with `xi_0 = [r_0 + d, 0]` (at rest), or, with `rollouts.initial_state_std = s > 0`,
+//! with `xi_0 = [r_0 + d, 0]` (at rest), `xi_0 = x_plan(0) + [d_1, 0, d_2, 0]` for a
+//! two-degree-of-freedom controller (which adds its feedforward `u_ff(k)`), or, with `rollouts.initial_state_std = s > 0`,
 //! `xi_0 = clip(x0 + s N(0, I_4), +-c)` (velocities included; `x0 = training.initial_state` or at
 //! rest on `r_0`). `B` is `[0; 1]` or `[0; dt]` per axis (`training.input_scaling`).
 //! Recorded per step: the tracking error `||C xi_k - r_k||` and the perception error
@@ -190,7 +191,10 @@ pub fn run_rollout<C: Camera, M: PerceptionMap<C::Image>>(
     let c0 = setup.reference.at(0);
     let n0 = uniform2(&mut rng, s.reference_noise);
     let mut r = [c0[0] + o[0] + n0[0], c0[1] + o[1] + n0[1]];
-    let mut x = if s.initial_state_std > 0.0 {
+    let mut x = if let Some(x0) = controller.plan_start() {
+        // Two degrees of freedom: from the plan's start, position perturbed (velocity exact).
+        [x0[0] + d[0], x0[1], x0[2] + d[1], x0[3]]
+    } else if s.initial_state_std > 0.0 {
         let x0 = setup.initial_state.unwrap_or([c0[0], 0.0, c0[1], 0.0]);
         let clip = s.initial_state_clip.unwrap_or(f64::INFINITY);
         x0.map(|v| {

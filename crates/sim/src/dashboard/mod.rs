@@ -429,6 +429,7 @@ impl DashboardConfig {
         )?;
         check_nonneg("rollouts.reference_offset", ro.reference_offset)?;
         check_nonneg("rollouts.reference_noise", ro.reference_noise)?;
+        crate::two_dof::check_rollouts(self.synthesis.certificate, ro)?;
         let band_units = c.view_band / self.plant.metres_per_unit;
         let margin = t
             .perturbation
