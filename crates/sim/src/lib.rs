@@ -44,6 +44,8 @@ pub mod rollout;
 pub mod summary;
 pub mod sweep;
 pub mod types;
+
+pub mod two_dof;
 pub mod vo;
 
 use std::path::Path;
