@@ -70,6 +70,9 @@ enum Experiment {
         #[arg(long)]
         print_config: bool,
     },
+    /// Figure 3 as the paper ran it: panels (a) synthetic, (b) visual odometry, (c) CNN, four
+    /// controllers each, robust designs with a fixed ||Phi_xe|| <= alpha.
+    Figure3(sightline::commands::figure3::Figure3Args),
 }
 
 /// Reads an experiment config (unknown keys are errors), or the defaults.
@@ -929,6 +932,7 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             Ok(exit::OK)
         }
         Command::Reproduce { experiment } => match experiment {
+            Experiment::Figure3(args) => sightline::commands::figure3::run(&args),
             Experiment::Synthetic {
                 out,
                 rollouts,

@@ -15,6 +15,7 @@
 #![warn(missing_docs)]
 
 pub mod atomic;
+pub mod composite;
 pub mod csv;
 mod error;
 pub mod heatmap;
@@ -24,6 +25,7 @@ pub mod table;
 mod text_raster;
 
 pub use atomic::{write_atomic, OutputDir, MANIFEST_FILE};
+pub use composite::{figure3_plot, ProfilePanel, TrackingPanel, TrackingSeries};
 pub use csv::{read_csv, write_csv, CsvData};
 pub use error::ReportError;
 pub use manifest::{rfc3339_utc, sha256_hex, FileEntry, Manifest, RunInfo};

@@ -822,7 +822,7 @@ fn draw_glyph<DB: DrawingBackend>(
 /// powers of ten; the first with at most 10 ticks, at least 2, and no two ticks closer than
 /// about 30 pixels on the ~460-pixel-high plotting area wins. Very wide ranges get every k-th
 /// power of ten; ranges too narrow for any set get evenly spaced "nice" values.
-fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+pub(crate) fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
     const MAX_TICKS: usize = 10;
     const PLOT_HEIGHT_PX: f64 = 460.0;
     const MIN_GAP_PX: f64 = 30.0;

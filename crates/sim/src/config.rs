@@ -438,6 +438,12 @@ pub struct SynthesisSettings {
     /// data-derived error model is still computed, and every design gets its Theorem 4.1
     /// certificate under it.
     pub fixed_bound: Option<FixedBoundSettings>,
+    /// Robust designs with the fixed bound `||[I 0] Phi_xe||_L1 <= alpha` of the paper's appendix
+    /// [omitted: data-derived]: the nominal designs' objective plus that one constraint
+    /// (`crate::figure3::alpha`); the nominal designs and every certificate are unchanged.
+    /// Not together with `fixed_bound`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fixed_alpha: Option<f64>,
 }
 
 /// Designs with a fixed bound on `||Phi_xe||` (the first version of the paper's public code):
@@ -488,7 +494,25 @@ impl Default for SynthesisSettings {
             search_flatness: 1e-4,
             iterative_refinement: true,
             fixed_bound: None,
+            fixed_alpha: None,
         }
+    }
+}
+
+impl SynthesisSettings {
+    /// `fixed_alpha` is a finite number > 0 and not combined with `fixed_bound`.
+    pub fn validate_fixed_alpha(&self) -> Result<(), SimError> {
+        if let Some(a) = self.fixed_alpha {
+            positive("synthesis.fixed_alpha", a)?;
+            if self.fixed_bound.is_some() {
+                return Err(invalid(
+                    "synthesis.fixed_alpha",
+                    a,
+                    "omitted when [synthesis.fixed_bound] is given (one fixed-bound family)",
+                ));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -888,6 +912,7 @@ impl SyntheticConfig {
         if s.max_iter == 0 {
             return Err(invalid("synthesis.max_iter", 0, "an integer >= 1"));
         }
+        s.validate_fixed_alpha()?;
         if let Some(fb) = &s.fixed_bound {
             positive("synthesis.fixed_bound.l1_bound", fb.l1_bound)?;
             positive("synthesis.fixed_bound.lqg_bound", fb.lqg_bound)?;

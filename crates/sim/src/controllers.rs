@@ -314,9 +314,14 @@ pub fn design_all(
     ControllerKind::ALL
         .par_iter()
         .map(|&kind| {
-            let d = match cfg.synthesis.fixed_bound {
-                Some(_) => crate::fixed_bound::design(cfg, em, kind),
-                None => design(cfg, em, kind, eps_e),
+            let d = match (&cfg.synthesis.fixed_bound, cfg.synthesis.fixed_alpha) {
+                (Some(_), _) => crate::fixed_bound::design(cfg, em, kind),
+                (None, Some(alpha))
+                    if matches!(kind, ControllerKind::RobustL1 | ControllerKind::RobustLqg) =>
+                {
+                    crate::figure3::alpha::design(cfg, em, kind, alpha, eps_e)
+                }
+                _ => design(cfg, em, kind, eps_e),
             };
             progress(kind);
             d

@@ -30,6 +30,7 @@ pub mod design_data;
 pub mod error;
 pub mod error_model;
 pub mod explore;
+pub mod figure3;
 /// The fast FIR step, which lives with the realisation in [`sightline_sls::fast_fir`];
 /// re-exported here so `sightline_sim::fir::*` keeps working.
 pub mod fir {

@@ -404,6 +404,8 @@ pub struct Stages<C, M, D> {
     pub certificate_violations: usize,
     /// Wall times (`report = 0`).
     pub times: crate::StageTimes,
+    /// The norm of the recorded tracking and perception errors (`rollouts.tracking_norm`).
+    pub tracking_norm: crate::config::TrackingNorm,
 }
 
 /// Stages 1-4 of `scenario` on the current rayon pool (no files written).
@@ -533,6 +535,7 @@ pub fn run_stages<S: Scenario>(scenario: &S, progress: bool) -> Result<StagesOf<
             total: t_roll,
         },
         error_model: em,
+        tracking_norm: core.rollouts.tracking_norm,
     })
 }
 
@@ -551,7 +554,13 @@ pub fn write_report<C, M, D>(
         &stages.error_model,
         units,
     )?);
-    files.extend(crate::report::write_tracking(dir, dt, &stages.runs, units)?);
+    files.extend(crate::report::write_tracking(
+        dir,
+        dt,
+        &stages.runs,
+        units,
+        stages.tracking_norm,
+    )?);
     files.extend(crate::report::write_summary_table(
         dir,
         &stages.controllers,

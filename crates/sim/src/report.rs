@@ -127,7 +127,8 @@ pub fn write_error_profile(
     Ok(files)
 }
 
-/// Figure 3 (bottom): median inf-norm tracking error with quartile bands over time. Writes
+/// Figure 3 (bottom): median tracking error (in the rollouts' `norm`) with quartile bands over
+/// time. Writes
 /// `tracking_error.{png,svg}`, `tracking_error.csv` (per step and controller: median and
 /// quartiles) and `rollouts_<controller>.csv` (per rollout worst values and flags).
 pub fn write_tracking(
@@ -135,8 +136,12 @@ pub fn write_tracking(
     dt: f64,
     runs: &[(ControllerKind, Vec<RolloutTrace>)],
     units: &str,
+    norm: crate::config::TrackingNorm,
 ) -> Result<Vec<PathBuf>, SimError> {
-    let track_label = format!("tracking error ||C xi_k - r_k||_inf ({units})");
+    let track_label = format!(
+        "tracking error ||C xi_k - r_k||_{} ({units})",
+        norm_subscript(norm)
+    );
     let mut files = Vec::new();
     let mut bands = Vec::new();
     for (kind, traces) in runs {
@@ -218,6 +223,14 @@ pub fn write_tracking(
         files.push(p);
     }
     Ok(files)
+}
+
+/// The subscript of a tracking norm on axis labels: `inf` or `2`.
+pub fn norm_subscript(norm: crate::config::TrackingNorm) -> &'static str {
+    match norm {
+        crate::config::TrackingNorm::Inf => "inf",
+        crate::config::TrackingNorm::Euclidean => "2",
+    }
 }
 
 fn opt(v: Option<f64>) -> Cell {

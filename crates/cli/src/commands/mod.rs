@@ -7,6 +7,7 @@ pub mod cnn;
 pub mod controller_file;
 pub mod design;
 pub mod export;
+pub mod figure3;
 pub mod necessity;
 pub mod reduce;
 pub mod regimes;
