@@ -451,6 +451,12 @@ pub struct SynthesisSettings {
     /// `rollouts.reference_offset = 0` and `rollouts.reference_noise = 0`). See
     /// `crate::two_dof`.
     pub certificate: crate::two_dof::CertificateForm,
+    /// Robust designs with the fixed bound `||[I 0] Phi_xe||_L1 <= alpha` of the paper's appendix
+    /// [omitted: data-derived]: the nominal designs' objective plus that one constraint
+    /// (`crate::figure3::alpha`); the nominal designs and every certificate are unchanged.
+    /// Not together with `fixed_bound`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fixed_alpha: Option<f64>,
 }
 
 /// Designs with a fixed bound on `||Phi_xe||` (the first version of the paper's public code):
@@ -502,7 +508,25 @@ impl Default for SynthesisSettings {
             iterative_refinement: true,
             fixed_bound: None,
             certificate: crate::two_dof::CertificateForm::Waypoint,
+            fixed_alpha: None,
         }
+    }
+}
+
+impl SynthesisSettings {
+    /// `fixed_alpha` is a finite number > 0 and not combined with `fixed_bound`.
+    pub fn validate_fixed_alpha(&self) -> Result<(), SimError> {
+        if let Some(a) = self.fixed_alpha {
+            positive("synthesis.fixed_alpha", a)?;
+            if self.fixed_bound.is_some() {
+                return Err(invalid(
+                    "synthesis.fixed_alpha",
+                    a,
+                    "omitted when [synthesis.fixed_bound] is given (one fixed-bound family)",
+                ));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -919,6 +943,7 @@ impl SyntheticConfig {
         if s.max_iter == 0 {
             return Err(invalid("synthesis.max_iter", 0, "an integer >= 1"));
         }
+        s.validate_fixed_alpha()?;
         if let Some(fb) = &s.fixed_bound {
             positive("synthesis.fixed_bound.l1_bound", fb.l1_bound)?;
             positive("synthesis.fixed_bound.lqg_bound", fb.lqg_bound)?;

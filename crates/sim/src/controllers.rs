@@ -551,9 +551,14 @@ pub fn design_all_form(
     ControllerKind::ALL
         .par_iter()
         .map(|&kind| {
-            let d = match cfg.synthesis.fixed_bound {
-                Some(_) => crate::fixed_bound::design(cfg, em, kind),
-                None => design_form(cfg, em, kind, eps_e, form),
+            let d = match (&cfg.synthesis.fixed_bound, cfg.synthesis.fixed_alpha) {
+                (Some(_), _) => crate::fixed_bound::design(cfg, em, kind),
+                (None, Some(alpha))
+                    if matches!(kind, ControllerKind::RobustL1 | ControllerKind::RobustLqg) =>
+                {
+                    crate::figure3::alpha::design(cfg, em, kind, alpha, eps_e)
+                }
+                _ => design_form(cfg, em, kind, eps_e, form),
             };
             progress(kind);
             d

@@ -5,6 +5,7 @@ pub mod audit;
 pub mod bench;
 pub mod certify;
 pub mod design;
+pub mod figure3;
 pub mod necessity;
 pub mod presets;
 pub mod reduce;

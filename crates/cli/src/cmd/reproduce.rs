@@ -30,6 +30,9 @@ pub enum Experiment {
         #[command(flatten)]
         common: ExperimentArgs,
     },
+    /// Figure 3 as the paper ran it: panels (a) synthetic, (b) visual odometry, (c) CNN, four
+    /// controllers each, robust designs with a fixed ||Phi_xe|| <= alpha.
+    Figure3(super::figure3::Figure3Args),
 }
 
 /// Reads an experiment config (unknown keys are errors), or the defaults.
@@ -80,6 +83,7 @@ fn exit_of<C, D>(s: &ExperimentSummary<C, D>) -> i32 {
 /// Runs `reproduce EXPERIMENT`.
 pub fn run(experiment: Experiment) -> Result<i32, CliError> {
     match experiment {
+        Experiment::Figure3(args) => super::figure3::run(&args),
         Experiment::Synthetic { out, common } => {
             let mut cfg: SyntheticConfig = load_experiment(&common.config)?;
             if let Some(n) = common.rollouts {
