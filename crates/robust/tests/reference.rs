@@ -79,11 +79,10 @@ fn a_riccati_closed_loop_obeys_the_same_bound() {
     let r = Mat::identity(2, 2);
     let sw = Mat::identity(4, 4) * 1e-2;
     let v = Mat::identity(2, 2) * 1e-2;
-    let mut haug = sys.clone();
-    haug = StateSpace::new(
-        haug.a().clone(),
-        haug.b().clone(),
-        haug.c().clone(),
+    let haug = StateSpace::new(
+        sys.a().clone(),
+        sys.b().clone(),
+        sys.c().clone(),
         Some(Mat::identity(4, 4)),
     )
     .unwrap();
@@ -192,13 +191,19 @@ fn known_reference_nominal_matches_a_time_domain_simulation() {
         let bu = mat_vec(plant_xi.b(), &u);
         xi = next.iter().zip(bu).map(|(a, b)| a + b).collect();
     }
-    // Periodic after T steps: the step T + L repeats step T.
-    let more = KnownReference {
-        points: reference.points.clone(),
+    // Periodic after T steps: steps T..T+L of the periodic evaluation equal steps T+L..T+2L of
+    // the same circle given as three laps without the periodic flag.
+    let laps = KnownReference {
+        points: (0..120).map(|k| reference.points[k % 40].clone()).collect(),
+        periodic: false,
         ..reference.clone()
     };
-    let long = known_reference_nominal(&sys, &resp, positions().as_deref(), &more, &x0).unwrap();
-    assert_eq!(long[25], long[25 + 40 - 40]);
+    let long = known_reference_nominal(&sys, &resp, positions().as_deref(), &laps, &x0).unwrap();
+    for k in 25..65 {
+        for i in 0..2 {
+            assert!((long[k + 40][i] - pred[k][i]).abs() < 1e-12, "step {k}");
+        }
+    }
 }
 
 /// Adversarial errors: push each axis away from its assigned training point by `R0 + S d`.

@@ -140,7 +140,7 @@ pub fn two_dof_task(
         .iter()
         .flat_map(|x| [x[0].abs(), x[2].abs()])
         .fold(1.0, f64::max);
-    if !(dev <= 1e-9 * scale) {
+    if dev.is_nan() || dev > 1e-9 * scale {
         return Err(SimError::InvalidConfig {
             field: "synthesis.certificate",
             value: format!("two_dof (plan deviation {dev:.3e})"),
