@@ -24,11 +24,11 @@ use sightline_robust::Certificate;
 use sightline_sls::{FirResponse, SynthesisStatus};
 
 use crate::config::DesignSettings;
-use crate::two_dof::CertificateForm;
 use crate::error::SimError;
 use crate::error_model::{
     position_certificate, robust_problem, tracked_phi_xe_l1, ErrorModelStage,
 };
+use crate::two_dof::CertificateForm;
 use sightline_sls::fast_fir::{ChannelStructure, FastFirController};
 
 /// The four designs, in report order.

@@ -261,7 +261,8 @@ pub fn known_certificate_fir(
     };
     let start = start_box(start_perturbation)?;
     let tracking = problem.task.tracking_states.as_deref();
-    let nominal = known_reference_nominal(&problem.system, response, tracking, &known, &start.centre)?;
+    let nominal =
+        known_reference_nominal(&problem.system, response, tracking, &known, &start.centre)?;
     let assignment = assign_nearest(training, &nominal)?;
     let cl = known_reference_closeness(
         &problem.system,

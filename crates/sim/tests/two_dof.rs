@@ -26,7 +26,10 @@ fn the_plan_is_followed_exactly_and_passes_through_the_reference() {
     let mut x = task.states[0];
     for k in 0..100 {
         let c = reference.at(k);
-        assert!((x[0] - c[0]).abs() < 1e-9 && (x[2] - c[1]).abs() < 1e-9, "step {k}");
+        assert!(
+            (x[0] - c[0]).abs() < 1e-9 && (x[2] - c[1]).abs() < 1e-9,
+            "step {k}"
+        );
         let u = task.u_ff[k % 50];
         x = [
             x[0] + dt * x[1],
@@ -75,7 +78,11 @@ fn two_dof_refuses_reference_offsets_and_noise_naming_the_field() {
     assert!(e.contains("rollouts.reference_noise"), "{e}");
     cfg.rollouts.reference_noise = 0.0;
     cfg.validate().unwrap();
-    assert!(check_rollouts(CertificateForm::Waypoint, &SyntheticConfig::default().rollouts).is_ok());
+    assert!(check_rollouts(
+        CertificateForm::Waypoint,
+        &SyntheticConfig::default().rollouts
+    )
+    .is_ok());
 }
 
 #[test]
