@@ -298,7 +298,7 @@ fn two_dof_certificate_holds_against_adversarial_errors_from_box_corners() {
         let dx0: Vec<f64> = (0..4)
             .map(|j| {
                 let b = start.half_width[j];
-                if corner >> j & 1 == 1 {
+                if (corner >> j) & 1 == 1 {
                     b
                 } else {
                     -b
