@@ -140,7 +140,7 @@ pub fn two_dof_task(
         .iter()
         .flat_map(|x| [x[0].abs(), x[2].abs()])
         .fold(1.0, f64::max);
-    if !(dev <= 1e-9 * scale) {
+    if dev.is_nan() || dev > 1e-9 * scale {
         return Err(SimError::InvalidConfig {
             field: "synthesis.certificate",
             value: format!("two_dof (plan deviation {dev:.3e})"),
@@ -261,7 +261,8 @@ pub fn known_certificate_fir(
     };
     let start = start_box(start_perturbation)?;
     let tracking = problem.task.tracking_states.as_deref();
-    let nominal = known_reference_nominal(&problem.system, response, tracking, &known, &start.centre)?;
+    let nominal =
+        known_reference_nominal(&problem.system, response, tracking, &known, &start.centre)?;
     let assignment = assign_nearest(training, &nominal)?;
     let cl = known_reference_closeness(
         &problem.system,
