@@ -391,6 +391,9 @@ enum Command {
         /// Overwrite an output directory that already holds results.
         #[arg(long)]
         force: bool,
+        /// Continue an interrupted run in --out: finished cells (verified by hash) are kept.
+        #[arg(long, conflicts_with = "force")]
+        resume: bool,
     },
     /// Time the syntheses (medians of repeated runs) and print a Markdown table.
     Bench {
@@ -455,6 +458,10 @@ enum Command {
         /// --serve: do not pin the single client and its server thread to one CPU.
         #[arg(long, requires = "serve")]
         no_pin: bool,
+        /// --serve: soak instead for SECONDS: --clients clients connect, run and drop at
+        /// random (seeded), every reply checked; memory and descriptors reported.
+        #[arg(long, value_name = "SECONDS", requires = "serve")]
+        soak: Option<f64>,
         /// Time the convolutional perception map (features per second at the working resolution
         /// on all cores, and a whole fit on 30,000 dense dashboard frames; `--quick`: 3,000).
         #[arg(long, conflicts_with = "closed_loop")]
@@ -719,6 +726,7 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             out,
             shard,
             force,
+            resume,
         } => {
             use sightline_sim::sweep;
             let outcome = match action {
@@ -741,8 +749,20 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                     })?;
                     let shard = shard.as_deref().map(sweep::Shard::parse).transpose()?;
                     let plan = sweep::SweepPlan::load(&config)?;
-                    let o =
-                        sweep::run_sweep(&plan, shard, &out, force, std::env::args().collect())?;
+                    let o = sweep::run_sweep_resumable(
+                        &plan,
+                        shard,
+                        &out,
+                        force,
+                        resume,
+                        std::env::args().collect(),
+                    )?;
+                    if resume {
+                        println!(
+                            "resumed: {} finished cells kept, {} computed, {} half-written or corrupt cell files discarded",
+                            o.kept, o.computed, o.discarded
+                        );
+                    }
                     println!(
                         "{} cells in {:.1} s written to {} (cells.csv, heat maps, manifest.json)",
                         o.cells,
@@ -1081,6 +1101,7 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             clients,
             seconds,
             no_pin,
+            soak,
             cnn,
             cnn_filters,
             cnn_config,
@@ -1125,6 +1146,9 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                     return Err(CliError::Usage(format!(
                         "--seconds {seconds}: give a duration >= 0"
                     )));
+                }
+                if let Some(secs) = soak {
+                    return serve::soak_command(&file, secs, clients, json);
                 }
                 let settings = sightline_serve::bench::ServeBenchSettings {
                     single_steps: steps,

@@ -127,12 +127,35 @@ pub struct ClientPlan {
     pub checkpoint_every: u64,
 }
 
+/// How a client leaves after its steps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Ending {
+    /// Close the connection.
+    Close,
+    /// Send a garbage line and check that it gets an error reply, before the steps.
+    GarbageFirst,
+    /// Send half a request and drop the connection without reading on.
+    DropMidLine,
+    /// Send a burst of requests and drop the connection without reading their replies.
+    DropMidRun,
+}
+
 /// Run one checked lock-step client: `max_steps` steps or until `deadline`.
 pub fn run_client(
     addr: SocketAddr,
     template: &ServedController,
     plant: &StateSpace,
     plan: ClientPlan,
+) -> Result<ClientRun, ServeError> {
+    run_client_ending(addr, template, plant, plan, Ending::Close)
+}
+
+fn run_client_ending(
+    addr: SocketAddr,
+    template: &ServedController,
+    plant: &StateSpace,
+    plan: ClientPlan,
+    ending: Ending,
 ) -> Result<ClientRun, ServeError> {
     let ClientPlan {
         client,
@@ -167,6 +190,18 @@ pub fn run_client(
     let mut got: Vec<f64> = Vec::new();
     let mut got_k: Vec<u64> = Vec::new();
     let mut states: Vec<(u64, crate::ControllerState)> = Vec::new();
+    if ending == Ending::GarbageFirst {
+        writer
+            .write_all(b"{\"y\": [1, \xff]}\n")
+            .map_err(io("send"))?;
+        line.clear();
+        reader.read_line(&mut line).map_err(io("receive"))?;
+        let v: serde_json::Value = serde_json::from_str(&line)
+            .map_err(|e| mismatch(0, format!("reply {line:?} to garbage is not JSON: {e}")))?;
+        if !v["error"].is_string() || v["line"] != 1 {
+            return Err(mismatch(0, format!("garbage got {line:?}, not an error reply")));
+        }
+    }
     let start = Instant::now();
     let mut steps = 0u64;
     while steps < max_steps
@@ -214,6 +249,17 @@ pub fn run_client(
         }
     }
     let seconds = start.elapsed().as_secs_f64();
+    match ending {
+        Ending::Close | Ending::GarbageFirst => {}
+        Ending::DropMidLine => {
+            let _ = writer.write_all(b"{\"y\": [0.1");
+        }
+        Ending::DropMidRun => {
+            let _ = writer.write_all(&b"{\"state\": true}\n".repeat(64));
+        }
+    }
+    drop(writer);
+    drop(reader);
     // The check: a local run of the same controller on the same measurements.
     let mut local = template.clone();
     sightline_lti::Controller::reset(&mut local);
@@ -348,6 +394,232 @@ pub fn bench_serve(
         concurrent_steps,
         concurrent_steps_per_second: concurrent_steps as f64 / wall,
         mismatches: 0,
+        settings: settings.clone(),
+    })
+}
+
+/// Settings of [`soak_serve`].
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SoakSettings {
+    /// Duration (seconds).
+    pub seconds: f64,
+    /// Client threads running at once; each runs one session after another.
+    pub clients: usize,
+    /// A session runs a uniformly drawn number of steps in `1..=max_session_steps`.
+    pub max_session_steps: u64,
+    /// Compare the whole controller state every this many steps of a session (0: never).
+    pub checkpoint_every: u64,
+    /// Seed of every random choice (client `i` draws from `seed + i`).
+    pub seed: u64,
+    /// Seconds between resource samples.
+    pub sample_every: f64,
+}
+
+impl Default for SoakSettings {
+    fn default() -> Self {
+        Self {
+            seconds: 600.0,
+            clients: 16,
+            max_session_steps: 5_000,
+            checkpoint_every: 1_000,
+            seed: 1,
+            sample_every: 10.0,
+        }
+    }
+}
+
+/// The process's resources at one moment (Linux `/proc/self`; `None` elsewhere).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ResourceSample {
+    /// Seconds since the soak started.
+    pub at_seconds: f64,
+    /// Resident memory (kB, `VmRSS`).
+    pub rss_kb: Option<u64>,
+    /// Peak resident memory so far (kB, `VmHWM`).
+    pub peak_rss_kb: Option<u64>,
+    /// Open file descriptors.
+    pub open_fds: Option<usize>,
+    /// Connections the server had open.
+    pub live_connections: usize,
+}
+
+/// Result of [`soak_serve`].
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SoakReport {
+    /// Controller order `n_K`.
+    pub order: usize,
+    /// Sessions (connections) run.
+    pub sessions: u64,
+    /// Of them: closed normally / sent garbage first (an error reply checked) / dropped
+    /// mid-line / dropped mid-run with replies unread.
+    pub endings: [u64; 4],
+    /// Steps sent, answered and checked against the local run.
+    pub steps: u64,
+    /// Steps that differed from the local run (always 0 in a report: a mismatch is an error).
+    pub mismatches: u64,
+    /// Wall time (seconds).
+    pub seconds: f64,
+    /// Before the first client.
+    pub start: ResourceSample,
+    /// The first sample at or after 60 s (or the last one of a shorter soak).
+    pub first_minute: ResourceSample,
+    /// The last sample while the clients ran.
+    pub end: ResourceSample,
+    /// After every client finished and the server closed its connections.
+    pub after: ResourceSample,
+    /// Every sample, in order.
+    pub samples: Vec<ResourceSample>,
+    /// The settings.
+    pub settings: SoakSettings,
+}
+
+fn proc_status_kb(key: &str) -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    s.lines()
+        .find(|l| l.starts_with(key))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()
+}
+
+fn sample(t0: Instant, live: usize) -> ResourceSample {
+    ResourceSample {
+        at_seconds: t0.elapsed().as_secs_f64(),
+        rss_kb: proc_status_kb("VmRSS:"),
+        peak_rss_kb: proc_status_kb("VmHWM:"),
+        open_fds: std::fs::read_dir("/proc/self/fd").ok().map(|d| d.count()),
+        live_connections: live,
+    }
+}
+
+/// Soak the server: for `settings.seconds`, `settings.clients` threads connect, run a seeded
+/// random number of checked lock-step steps and leave in a seeded random way (close, garbage
+/// first, drop mid-line, drop mid-run with replies unread), one session after another. Every
+/// reply is checked against a local run as in [`bench_serve`]; resident memory and open
+/// descriptors are sampled every `sample_every` seconds.
+pub fn soak_serve(
+    template: &ServedController,
+    plant: &StateSpace,
+    settings: &SoakSettings,
+) -> Result<SoakReport, ServeError> {
+    if plant.p() != template.p() || plant.m() != template.m() {
+        return Err(ServeError::Shape {
+            matrix: "D_K",
+            rows: template.m(),
+            cols: template.p(),
+            expected: format!("m x p = {} x {} of the plant", plant.m(), plant.p()),
+        });
+    }
+    let t0 = Instant::now();
+    let server = Server::bind("127.0.0.1:0", template.clone())?.spawn();
+    let addr = server.addr();
+    let start = sample(t0, server.live_connections());
+    let deadline = t0 + Duration::from_secs_f64(settings.seconds.max(0.0));
+    let done = std::sync::atomic::AtomicBool::new(false);
+    let (results, samples) = std::thread::scope(|s| {
+        let server = &server;
+        let done = &done;
+        let sampler = s.spawn(move || {
+            let mut out = Vec::new();
+            let every = Duration::from_secs_f64(settings.sample_every.max(0.1));
+            let mut next = Instant::now() + every;
+            while !done.load(std::sync::atomic::Ordering::SeqCst) {
+                if Instant::now() >= next {
+                    out.push(sample(t0, server.live_connections()));
+                    next += every;
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            out.push(sample(t0, server.live_connections()));
+            out
+        });
+        let handles: Vec<_> = (0..settings.clients)
+            .map(|i| {
+                s.spawn(move || -> Result<(u64, [u64; 4], u64), ServeError> {
+                    let mut rng = SplitMix(settings.seed.wrapping_add(i as u64));
+                    let (mut sessions, mut endings, mut steps) = (0u64, [0u64; 4], 0u64);
+                    while Instant::now() < deadline {
+                        let draw = |rng: &mut SplitMix| 0.5 * (rng.next_unit() + 1.0);
+                        let n = 1 + (draw(&mut rng) * settings.max_session_steps as f64) as u64;
+                        let n = n.min(settings.max_session_steps.max(1));
+                        let e = (draw(&mut rng) * 4.0) as usize % 4;
+                        let ending = [
+                            Ending::Close,
+                            Ending::GarbageFirst,
+                            Ending::DropMidLine,
+                            Ending::DropMidRun,
+                        ][e];
+                        let run = run_client_ending(
+                            addr,
+                            template,
+                            plant,
+                            ClientPlan {
+                                client: i,
+                                seed: rng.0,
+                                max_steps: n,
+                                deadline: Some(deadline),
+                                checkpoint_every: settings.checkpoint_every,
+                            },
+                            ending,
+                        )?;
+                        sessions += 1;
+                        endings[e] += 1;
+                        steps += run.steps;
+                    }
+                    Ok((sessions, endings, steps))
+                })
+            })
+            .collect();
+        let results: Vec<_> = handles
+            .into_iter()
+            .map(|h| h.join().expect("soak client thread panicked"))
+            .collect();
+        done.store(true, std::sync::atomic::Ordering::SeqCst);
+        let samples = sampler.join().expect("sampler thread panicked");
+        (results, samples)
+    });
+    let seconds = t0.elapsed().as_secs_f64();
+    let (mut sessions, mut endings, mut steps) = (0, [0u64; 4], 0);
+    for r in results {
+        let (n, e, k) = r?;
+        sessions += n;
+        steps += k;
+        for (a, b) in endings.iter_mut().zip(e) {
+            *a += b;
+        }
+    }
+    // Wait for the server to notice every dropped client (bounded by its drain of 0.5 s).
+    let wait = Instant::now();
+    while server.live_connections() > 0 && wait.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let after = sample(t0, server.live_connections());
+    server.shutdown();
+    let running: Vec<&ResourceSample> = samples
+        .iter()
+        .filter(|x| x.at_seconds <= settings.seconds)
+        .collect();
+    let first_minute = running
+        .iter()
+        .find(|x| x.at_seconds >= 60.0)
+        .or(running.last())
+        .map_or_else(|| start.clone(), |x| (*x).clone());
+    let end = running
+        .last()
+        .map_or_else(|| start.clone(), |x| (*x).clone());
+    Ok(SoakReport {
+        order: template.order(),
+        sessions,
+        endings,
+        steps,
+        mismatches: 0,
+        seconds,
+        start,
+        first_minute,
+        end,
+        after,
+        samples,
         settings: settings.clone(),
     })
 }

@@ -705,6 +705,115 @@ pub struct SweepOutcome {
     pub rows: Vec<CellRow>,
     /// Wall time (seconds).
     pub seconds: f64,
+    /// Cells computed by this run.
+    pub computed: usize,
+    /// Finished cells of an earlier run kept (`--resume`: verified by hash, not recomputed).
+    pub kept: usize,
+    /// Cell files of an earlier run that were discarded: half-written (temporary files of an
+    /// interrupted write) or failing their hash.
+    pub discarded: usize,
+}
+
+fn io(op: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> SimError {
+    let path = path.to_path_buf();
+    move |source| SimError::Report(sightline_report::ReportError::Io { op, path, source })
+}
+
+/// Subdirectory of a sweep's output holding one finished-cell file per cell (`--resume`).
+pub const CELLS_DIR: &str = "cells";
+
+/// File in [`CELLS_DIR`] naming the sweep and shard the cell files belong to.
+const CELLS_SWEEP: &str = "sweep.json";
+
+/// One finished cell, as written to `cells/cell-NNNNNN.json` as soon as it is computed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct CellFile {
+    /// Cell index.
+    cell: usize,
+    /// Its `cells.csv` lines (one per controller).
+    lines: Vec<String>,
+    /// SHA-256 of the lines, each followed by a newline.
+    sha256: String,
+}
+
+fn cell_file_name(index: usize) -> String {
+    format!("cell-{index:06}.json")
+}
+
+fn lines_hash(lines: &[String]) -> String {
+    let mut text = String::new();
+    for l in lines {
+        text.push_str(l);
+        text.push('\n');
+    }
+    sightline_report::manifest::sha256_hex(text.as_bytes())
+}
+
+/// The text of `cells/sweep.json`: the sweep's identity and the shard.
+fn cells_sweep_text(plan: &SweepPlan, shard: Option<Shard>) -> Result<String, SimError> {
+    let v = serde_json::json!({ "sweep": plan.identity(), "shard": shard });
+    let mut t = serde_json::to_string_pretty(&v).map_err(|source| SimError::Json {
+        what: "sweep record",
+        source,
+    })?;
+    t.push('\n');
+    Ok(t)
+}
+
+/// Loads the finished cells in `cells/` (resume), removing half-written and corrupt files.
+/// Returns the rows of each verified cell and the number of files discarded.
+fn load_finished_cells(
+    cells_dir: &Path,
+    wanted: &[&PlannedCell],
+    n_axes: usize,
+) -> Result<(BTreeMap<usize, Vec<CellRow>>, usize), SimError> {
+    let mut kept = BTreeMap::new();
+    let mut discarded = 0;
+    let entries = std::fs::read_dir(cells_dir).map_err(io("read directory", cells_dir))?;
+    let mut names: Vec<PathBuf> = Vec::new();
+    for e in entries {
+        names.push(e.map_err(io("read directory", cells_dir))?.path());
+    }
+    names.sort();
+    for p in names {
+        let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        if name.contains(sightline_report::atomic::TEMP_MARKER) {
+            // A write that was interrupted: the cell is computed again.
+            std::fs::remove_file(&p).map_err(io("remove half-written cell", &p))?;
+            discarded += 1;
+            continue;
+        }
+        if !(name.starts_with("cell-") && name.ends_with(".json")) {
+            continue;
+        }
+        let parsed = std::fs::read(&p)
+            .ok()
+            .and_then(|b| serde_json::from_slice::<CellFile>(&b).ok());
+        let verified = parsed.and_then(|f| {
+            let ok = name == cell_file_name(f.cell)
+                && wanted.iter().any(|c| c.index == f.cell)
+                && lines_hash(&f.lines) == f.sha256;
+            let rows: Option<Vec<CellRow>> = f
+                .lines
+                .iter()
+                .map(|l| CellRow::from_line(l, n_axes).filter(|r| r.cell == f.cell))
+                .collect();
+            match rows {
+                Some(rows) if ok && rows.len() == ControllerKind::ALL.len() => Some((f.cell, rows)),
+                _ => None,
+            }
+        });
+        match verified {
+            Some((cell, rows)) => {
+                kept.insert(cell, rows);
+            }
+            None => {
+                std::fs::remove_file(&p).map_err(io("remove corrupt cell", &p))?;
+                discarded += 1;
+            }
+        }
+    }
+    Ok((kept, discarded))
 }
 
 /// Runs the cells of `shard` (all with `None`) into `out`.
@@ -715,19 +824,104 @@ pub fn run_sweep(
     force: bool,
     command_line: Vec<String>,
 ) -> Result<SweepOutcome, SimError> {
+    run_sweep_resumable(plan, shard, out, force, false, command_line)
+}
+
+/// As [`run_sweep`], with `resume`.
+///
+/// Every finished cell is written at once to `OUT/cells/cell-NNNNNN.json` (atomically: a
+/// killed run leaves each cell file complete or as a temporary file) with the SHA-256 of its
+/// rows. With `resume`, a directory of an interrupted (or finished) run of the same sweep and
+/// shard is continued: cells whose files verify are kept, not recomputed; temporary and
+/// corrupt cell files are removed and those cells computed; the outputs are then written from
+/// all cells, byte-identical to an uninterrupted run (`manifest.json` records the times and
+/// differs). Without `resume` or `force`, a directory holding cell files of an earlier run is
+/// refused; `force` discards them.
+pub fn run_sweep_resumable(
+    plan: &SweepPlan,
+    shard: Option<Shard>,
+    out: &Path,
+    force: bool,
+    resume: bool,
+    command_line: Vec<String>,
+) -> Result<SweepOutcome, SimError> {
     let started = SystemTime::now();
     let t0 = Instant::now();
-    let dir = OutputDir::create(out, force)?;
+    let cells_dir = out.join(CELLS_DIR);
+    let marker = cells_dir.join(CELLS_SWEEP);
+    let identity = cells_sweep_text(plan, shard)?;
+    let previous = cells_dir.is_dir();
+    if previous && !resume && !force {
+        return Err(SimError::InvalidConfig {
+            field: "--out",
+            value: out.display().to_string(),
+            fix: "an empty or new directory: this one holds the cells of an earlier sweep run; \
+                  add --resume to continue it or --force to start over"
+                .into(),
+        });
+    }
+    if previous && resume {
+        match std::fs::read_to_string(&marker) {
+            Ok(t) if t == identity => {}
+            Ok(_) => {
+                return Err(SimError::InvalidConfig {
+                    field: "--resume",
+                    value: out.display().to_string(),
+                    fix: "the same sweep file and --shard as the run being resumed (its cells/sweep.json differs)".into(),
+                })
+            }
+            // Killed before the marker was written: nothing finished yet.
+            Err(_) => {}
+        }
+    }
+    let dir = OutputDir::create(out, force || resume)?;
+    if previous && !resume {
+        std::fs::remove_dir_all(&cells_dir).map_err(io("remove old cells", &cells_dir))?;
+    }
     let todo: Vec<&PlannedCell> = plan
         .cells
         .iter()
         .filter(|c| shard.is_none_or(|s| s.contains(c.index)))
         .collect();
-    let rows: Vec<Vec<CellRow>> = todo
+    let n_axes = plan.file.axes.len();
+    std::fs::create_dir_all(&cells_dir).map_err(io("create directory", &cells_dir))?;
+    let (kept, discarded) = if resume {
+        load_finished_cells(&cells_dir, &todo, n_axes)?
+    } else {
+        (BTreeMap::new(), 0)
+    };
+    sightline_report::atomic::write_atomic(&marker, identity.as_bytes())?;
+    let remaining: Vec<&PlannedCell> = todo
+        .iter()
+        .copied()
+        .filter(|c| !kept.contains_key(&c.index))
+        .collect();
+    let computed: Vec<(usize, Vec<CellRow>)> = remaining
         .par_iter()
-        .map(|c| run_cell(c, plan.fail_distance))
-        .collect::<Result<_, _>>()?;
-    let rows: Vec<CellRow> = rows.into_iter().flatten().collect();
+        .map(|c| {
+            let rows = run_cell(c, plan.fail_distance)?;
+            let lines: Vec<String> = rows.iter().map(CellRow::to_line).collect();
+            let file = CellFile {
+                cell: c.index,
+                sha256: lines_hash(&lines),
+                lines,
+            };
+            let bytes = serde_json::to_vec_pretty(&file).map_err(|source| SimError::Json {
+                what: "sweep cell",
+                source,
+            })?;
+            sightline_report::atomic::write_atomic(
+                cells_dir.join(cell_file_name(c.index)),
+                &bytes,
+            )?;
+            Ok((c.index, rows))
+        })
+        .collect::<Result<_, SimError>>()?;
+    let n_computed = computed.len();
+    let n_kept = kept.len();
+    let mut by_cell = kept;
+    by_cell.extend(computed);
+    let rows: Vec<CellRow> = by_cell.into_values().flatten().collect();
     let record = SweepRecord {
         sweep: plan.identity(),
         shard,
@@ -738,6 +932,9 @@ pub fn run_sweep(
         cells: record.cells.len(),
         rows,
         seconds: t0.elapsed().as_secs_f64(),
+        computed: n_computed,
+        kept: n_kept,
+        discarded,
     })
 }
 
@@ -837,6 +1034,9 @@ pub fn merge(
         cells: record.cells.len(),
         rows,
         seconds: t0.elapsed().as_secs_f64(),
+        computed: 0,
+        kept: 0,
+        discarded: 0,
     })
 }
 

@@ -58,10 +58,12 @@ pub fn run(
             server.pin_connections(cpu);
             // stderr: stdout stays free for whoever wraps the server.
             eprintln!(
-                "serving {what} on {} (one JSON object per line; Ctrl-C stops)",
+                "serving {what} on {} (one JSON object per line; SIGTERM or Ctrl-C stops after answering the requests received)",
                 server.local_addr()
             );
-            server.run();
+            let stop = sightline_serve::server::stop_on_signals()?;
+            server.run_until(stop)?;
+            eprintln!("stopped");
             Ok(())
         }
         (None, true) => {
@@ -99,4 +101,60 @@ pub fn markdown(r: &ServeBenchReport) -> String {
         ));
     }
     s
+}
+
+/// `sightline bench --serve FILE --soak SECONDS` (`bench serve --soak SECONDS`).
+pub fn soak_command(path: &Path, seconds: f64, clients: usize, json: bool) -> Result<i32, CliError> {
+    if !(seconds.is_finite() && seconds >= 0.0) {
+        return Err(CliError::Usage(format!(
+            "--soak {seconds}: give a duration in seconds >= 0"
+        )));
+    }
+    if clients == 0 {
+        return Err(CliError::Usage("--clients must be at least 1 for --soak".into()));
+    }
+    let (ctrl, plant) = load_served(path)?;
+    let settings = sightline_serve::bench::SoakSettings {
+        seconds,
+        clients,
+        ..Default::default()
+    };
+    let r = sightline_serve::bench::soak_serve(&ctrl, &plant, &settings)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&r).expect("json"));
+        return Ok(crate::exit::OK);
+    }
+    let kb = |v: Option<u64>| v.map_or("-".into(), |v| format!("{:.1} MB", v as f64 / 1024.0));
+    let fd = |v: Option<usize>| v.map_or("-".into(), |v| v.to_string());
+    println!(
+        "soak of {:.0} s, controller order {}, {} clients: {} sessions (closed {}, garbage first {}, dropped mid-line {}, dropped mid-run {}), {} steps, {} mismatches",
+        r.seconds,
+        r.order,
+        settings.clients,
+        r.sessions,
+        r.endings[0],
+        r.endings[1],
+        r.endings[2],
+        r.endings[3],
+        r.steps,
+        r.mismatches
+    );
+    println!("| when | s | RSS | peak RSS | open descriptors | open connections |");
+    println!("|---|---|---|---|---|---|");
+    for (name, x) in [
+        ("start", &r.start),
+        ("first minute", &r.first_minute),
+        ("end", &r.end),
+        ("after the clients", &r.after),
+    ] {
+        println!(
+            "| {name} | {:.0} | {} | {} | {} | {} |",
+            x.at_seconds,
+            kb(x.rss_kb),
+            kb(x.peak_rss_kb),
+            fd(x.open_fds),
+            x.live_connections
+        );
+    }
+    Ok(crate::exit::OK)
 }
