@@ -39,6 +39,10 @@ enum Experiment {
         /// Overwrite an output directory that already holds results.
         #[arg(long)]
         force: bool,
+        /// Continue in an interrupted run's directory: a complete run of this config whose
+        /// files verify is kept; otherwise the run is redone (deterministic: the same files).
+        #[arg(long, conflicts_with = "force")]
+        resume: bool,
         /// Print the (default or given) experiment config as TOML and exit.
         #[arg(long)]
         print_config: bool,
@@ -66,10 +70,57 @@ enum Experiment {
         /// Overwrite an output directory that already holds results.
         #[arg(long)]
         force: bool,
+        /// Continue in an interrupted run's directory: a complete run of this config whose
+        /// files verify is kept; otherwise the run is redone (deterministic: the same files).
+        #[arg(long, conflicts_with = "force")]
+        resume: bool,
         /// Print the (default or given) experiment config as TOML and exit.
         #[arg(long)]
         print_config: bool,
     },
+}
+
+/// `reproduce --resume`: the exit code of the earlier run when `out` already holds the
+/// complete, verified run of `cfg` (nothing to do); `None` when the run must be done (again).
+fn resumed_complete<C: serde::Serialize>(
+    out: &std::path::Path,
+    cfg: &C,
+) -> Result<Option<i32>, CliError> {
+    use sightline_sim::resume::{existing_run, Existing};
+    match existing_run(out, cfg)? {
+        Existing::Complete => {
+            println!(
+                "{} already holds the complete run of this config; every file matches manifest.json (nothing recomputed)",
+                out.display()
+            );
+            // The exit code of that run: certificate violations are failures.
+            let violations = std::fs::read_to_string(out.join("results.json"))
+                .ok()
+                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+                .and_then(|v| v["certificate_violations"].as_u64())
+                .unwrap_or(0);
+            Ok(Some(if violations == 0 {
+                exit::OK
+            } else {
+                exit::FAILURE
+            }))
+        }
+        Existing::Changed(files) => {
+            eprintln!(
+                "resume: {} files of the earlier run changed or missing ({}); running again",
+                files.len(),
+                files.join(", ")
+            );
+            Ok(None)
+        }
+        Existing::Incomplete => {
+            eprintln!(
+                "resume: no complete run in {}; running (deterministic: the same files)",
+                out.display()
+            );
+            Ok(None)
+        }
+    }
 }
 
 /// Reads an experiment config (unknown keys are errors), or the defaults.
@@ -955,6 +1006,7 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                 seed,
                 config,
                 force,
+                resume,
                 print_config,
             } => {
                 let mut cfg: sightline_sim::SyntheticConfig = load_experiment(&config)?;
@@ -971,8 +1023,13 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                     );
                     return Ok(exit::OK);
                 }
+                if resume {
+                    if let Some(code) = resumed_complete(&out, &cfg)? {
+                        return Ok(code);
+                    }
+                }
                 let opts = sightline_sim::RunOptions {
-                    force,
+                    force: force || resume,
                     progress: true,
                     command_line: std::env::args().collect(),
                 };
@@ -995,6 +1052,7 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                 seed,
                 config,
                 force,
+                resume,
                 print_config,
             } => {
                 // Without a config file, `--map KIND` starts from that map's defaults (the VO
@@ -1024,8 +1082,13 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                 let out = out.unwrap_or_else(|| {
                     PathBuf::from(format!("out/dashboard-{}", cfg.map.kind.name()))
                 });
+                if resume {
+                    if let Some(code) = resumed_complete(&out, &cfg)? {
+                        return Ok(code);
+                    }
+                }
                 let opts = sightline_sim::RunOptions {
-                    force,
+                    force: force || resume,
                     progress: true,
                     command_line: std::env::args().collect(),
                 };

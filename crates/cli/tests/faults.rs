@@ -217,3 +217,79 @@ fn sweep_killed_with_sigkill_resumes_to_the_same_outputs() {
         }
     }
 }
+
+/// Output files of a `reproduce` run except those that record times.
+fn timeless(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    outputs(dir)
+        .into_iter()
+        .filter(|(f, _)| f != "results.json")
+        .collect()
+}
+
+#[test]
+fn reproduce_killed_with_sigkill_resumes_to_the_same_outputs() {
+    let dir = tempdir();
+    std::fs::write(dir.path().join("base.toml"), BASE).unwrap();
+    let args = |out: &str| {
+        vec![
+            "reproduce".to_string(),
+            "synthetic".into(),
+            "--config".into(),
+            "base.toml".into(),
+            "--out".into(),
+            out.to_string(),
+        ]
+    };
+    let run_args = |a: Vec<String>| {
+        let refs: Vec<&str> = a.iter().map(String::as_str).collect();
+        sightline(dir.path(), &refs)
+    };
+    let run = run_args(args("reference"));
+    assert_eq!(run.code, Some(0), "{}", run.describe());
+    let want = timeless(&dir.path().join("reference"));
+    assert!(want.iter().any(|(f, _)| f == "summary.md"));
+    // Killed after 0.3 s (mid-run), then resumed.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sightline"))
+        .args(args("killed"))
+        .current_dir(dir.path())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let mut resume = args("killed");
+    resume.push("--resume".into());
+    let run = run_args(resume.clone());
+    assert_eq!(run.code, Some(0), "{}", run.describe());
+    assert_eq!(timeless(&dir.path().join("killed")), want);
+    // Resumed again: complete and verified, nothing recomputed (the manifest is untouched).
+    let manifest = std::fs::read(dir.path().join("killed/manifest.json")).unwrap();
+    let run = run_args(resume.clone());
+    assert_eq!(run.code, Some(0), "{}", run.describe());
+    assert!(run.stdout.contains("nothing recomputed"), "{}", run.describe());
+    assert_eq!(
+        std::fs::read(dir.path().join("killed/manifest.json")).unwrap(),
+        manifest
+    );
+    // A file lost since: the run is redone and gives it back.
+    std::fs::remove_file(dir.path().join("killed/summary.md")).unwrap();
+    let run = run_args(resume);
+    assert_eq!(run.code, Some(0), "{}", run.describe());
+    assert_eq!(timeless(&dir.path().join("killed")), want);
+    // Another config cannot resume this directory.
+    std::fs::write(
+        dir.path().join("other.toml"),
+        BASE.replace("count = 4", "count = 5"),
+    )
+    .unwrap();
+    let run = sightline(
+        dir.path(),
+        &[
+            "reproduce", "synthetic", "--config", "other.toml", "--out", "killed", "--resume",
+        ],
+    );
+    assert_eq!(run.code, Some(2), "{}", run.describe());
+}

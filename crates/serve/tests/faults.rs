@@ -84,7 +84,7 @@ fn clients_that_vanish_mid_line_or_mid_run_end_only_their_own_connection() {
     }
     // Reset by the peer (SO_LINGER 0 is not in std: shut down both halves abruptly instead).
     {
-        let (_, w) = connect(addr);
+        let (_, mut w) = connect(addr);
         w.write_all(b"{\"state\": true}\n").unwrap();
         w.shutdown(std::net::Shutdown::Both).unwrap();
     }
@@ -341,4 +341,33 @@ fn a_stop_while_clients_run_finishes_the_replies_in_flight() {
     }
     assert!(took < Duration::from_secs(5), "the stop took {took:?}");
     assert!(TcpStream::connect(addr).is_err(), "still accepting");
+}
+
+#[test]
+fn a_short_soak_checks_every_reply_and_leaves_no_connection_behind() {
+    use sightline_serve::bench::{soak_serve, SoakSettings};
+    let settings = SoakSettings {
+        seconds: 3.0,
+        clients: 6,
+        max_session_steps: 300,
+        checkpoint_every: 100,
+        seed: 7,
+        sample_every: 1.0,
+    };
+    let r = soak_serve(&served(5, 8), &plant(), &settings).unwrap();
+    assert_eq!(r.mismatches, 0);
+    assert!(r.sessions >= 12, "{} sessions", r.sessions);
+    assert_eq!(r.endings.iter().sum::<u64>(), r.sessions);
+    assert!(
+        r.endings.iter().all(|&e| e > 0),
+        "every way of leaving was drawn: {:?}",
+        r.endings
+    );
+    assert!(r.steps > 0);
+    assert_eq!(r.after.live_connections, 0);
+    if let (Some(a), Some(b)) = (r.start.open_fds, r.after.open_fds) {
+        // Other tests of this binary run in parallel and hold sockets too: allow for theirs.
+        assert!(b <= a + 64, "descriptors {a} at the start, {b} after");
+    }
+    assert!(r.samples.len() >= 2);
 }

@@ -40,6 +40,7 @@ pub mod perception;
 pub mod pipeline;
 pub mod progress;
 pub mod report;
+pub mod resume;
 pub mod rollout;
 pub mod summary;
 pub mod sweep;
