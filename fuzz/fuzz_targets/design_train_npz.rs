@@ -24,5 +24,8 @@ fuzz_target!(|data: &[u8]| {
         force: true,
         command_line: vec![],
     };
-    assert!(run(&args).is_err(), "no SAMPLES.npz: the run cannot succeed");
+    assert!(
+        run(&args).is_err(),
+        "no SAMPLES.npz: the run cannot succeed"
+    );
 });

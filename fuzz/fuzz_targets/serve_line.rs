@@ -21,7 +21,10 @@ fn controller() -> &'static ServedController {
 fuzz_target!(|data: &[u8]| {
     let mut out = Vec::new();
     let n = serve_stream(controller(), data, &mut out).unwrap();
-    let replies: Vec<&[u8]> = out.split(|b| *b == b'\n').filter(|l| !l.is_empty()).collect();
+    let replies: Vec<&[u8]> = out
+        .split(|b| *b == b'\n')
+        .filter(|l| !l.is_empty())
+        .collect();
     assert_eq!(replies.len() as u64, n);
     for r in replies {
         let v: serde_json::Value = match serde_json::from_slice(r) {

@@ -76,10 +76,7 @@ fn serve_stops_on_sigterm_after_finishing_the_replies_in_flight() {
         .collect();
     std::thread::sleep(Duration::from_millis(500));
     let pid = child.id().to_string();
-    let st = Command::new("kill")
-        .args(["-TERM", &pid])
-        .status()
-        .unwrap();
+    let st = Command::new("kill").args(["-TERM", &pid]).status().unwrap();
     assert!(st.success());
     let t0 = Instant::now();
     let status = loop {
@@ -192,7 +189,10 @@ fn sweep_killed_with_sigkill_resumes_to_the_same_outputs() {
         let out = dir.path().join(name);
         if out.exists() {
             // Without --resume the partial directory is refused (bad input, exit 2).
-            let run = sightline(dir.path(), &["sweep", "--config", "sweep.toml", "--out", name]);
+            let run = sightline(
+                dir.path(),
+                &["sweep", "--config", "sweep.toml", "--out", name],
+            );
             if out.join("cells").exists() && !out.join("manifest.json").exists() {
                 assert_eq!(run.code, Some(2), "{}", run.describe());
             }
@@ -203,7 +203,8 @@ fn sweep_killed_with_sigkill_resumes_to_the_same_outputs() {
         );
         assert_eq!(run.code, Some(0), "{}", run.describe());
         assert!(
-            run.stdout.contains(&format!("{before} finished cells kept")),
+            run.stdout
+                .contains(&format!("{before} finished cells kept")),
             "{}",
             run.describe()
         );
@@ -269,7 +270,11 @@ fn reproduce_killed_with_sigkill_resumes_to_the_same_outputs() {
     let manifest = std::fs::read(dir.path().join("killed/manifest.json")).unwrap();
     let run = run_args(resume.clone());
     assert_eq!(run.code, Some(0), "{}", run.describe());
-    assert!(run.stdout.contains("nothing recomputed"), "{}", run.describe());
+    assert!(
+        run.stdout.contains("nothing recomputed"),
+        "{}",
+        run.describe()
+    );
     assert_eq!(
         std::fs::read(dir.path().join("killed/manifest.json")).unwrap(),
         manifest
@@ -288,7 +293,13 @@ fn reproduce_killed_with_sigkill_resumes_to_the_same_outputs() {
     let run = sightline(
         dir.path(),
         &[
-            "reproduce", "synthetic", "--config", "other.toml", "--out", "killed", "--resume",
+            "reproduce",
+            "synthetic",
+            "--config",
+            "other.toml",
+            "--out",
+            "killed",
+            "--resume",
         ],
     );
     assert_eq!(run.code, Some(2), "{}", run.describe());

@@ -199,7 +199,10 @@ fn run_client_ending(
         let v: serde_json::Value = serde_json::from_str(&line)
             .map_err(|e| mismatch(0, format!("reply {line:?} to garbage is not JSON: {e}")))?;
         if !v["error"].is_string() || v["line"] != 1 {
-            return Err(mismatch(0, format!("garbage got {line:?}, not an error reply")));
+            return Err(mismatch(
+                0,
+                format!("garbage got {line:?}, not an error reply"),
+            ));
         }
     }
     let start = Instant::now();

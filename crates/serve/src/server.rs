@@ -306,7 +306,9 @@ impl Server {
             if live.load(Ordering::SeqCst) >= MAX_CONNECTIONS {
                 refuse(
                     stream,
-                    &format!("server busy: {MAX_CONNECTIONS} connections are open; try again later"),
+                    &format!(
+                        "server busy: {MAX_CONNECTIONS} connections are open; try again later"
+                    ),
                 );
                 continue;
             }

@@ -148,7 +148,9 @@ fn a_10_mb_line_is_refused_and_the_connection_closed() {
         ),
     }
     let _ = writer.join().unwrap();
-    eventually("the connection thread ends", || server.live_connections() == 0);
+    eventually("the connection thread ends", || {
+        server.live_connections() == 0
+    });
     server.shutdown();
 
     // Memory: the server takes in at most MAX_LINE + 1 bytes of the line (plus one read

@@ -36,10 +36,9 @@ pub fn existing_run<C: Serialize>(out: &Path, config: &C) -> Result<Existing, Si
     let manifest = Manifest::read(&path)?;
     let json = |what: &'static str| move |source| SimError::Json { what, source };
     // Both sides through the same text, so float parsing cannot make equal configs differ.
-    let mine: serde_json::Value = serde_json::from_str(
-        &serde_json::to_string(config).map_err(json("config"))?,
-    )
-    .map_err(json("config"))?;
+    let mine: serde_json::Value =
+        serde_json::from_str(&serde_json::to_string(config).map_err(json("config"))?)
+            .map_err(json("config"))?;
     let theirs: serde_json::Value =
         serde_json::from_str(&serde_json::to_string(&manifest.config).map_err(json("config"))?)
             .map_err(json("config"))?;

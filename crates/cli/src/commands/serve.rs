@@ -104,14 +104,21 @@ pub fn markdown(r: &ServeBenchReport) -> String {
 }
 
 /// `sightline bench --serve FILE --soak SECONDS` (`bench serve --soak SECONDS`).
-pub fn soak_command(path: &Path, seconds: f64, clients: usize, json: bool) -> Result<i32, CliError> {
+pub fn soak_command(
+    path: &Path,
+    seconds: f64,
+    clients: usize,
+    json: bool,
+) -> Result<i32, CliError> {
     if !(seconds.is_finite() && seconds >= 0.0) {
         return Err(CliError::Usage(format!(
             "--soak {seconds}: give a duration in seconds >= 0"
         )));
     }
     if clients == 0 {
-        return Err(CliError::Usage("--clients must be at least 1 for --soak".into()));
+        return Err(CliError::Usage(
+            "--clients must be at least 1 for --soak".into(),
+        ));
     }
     let (ctrl, plant) = load_served(path)?;
     let settings = sightline_serve::bench::SoakSettings {
