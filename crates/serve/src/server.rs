@@ -73,6 +73,16 @@ pub fn serve_stream<R: Read, W: Write>(
     serve_stream_until(template, input, output, None, Overlong::Skip)
 }
 
+/// As [`serve_stream`], but a line longer than [`MAX_LINE`] gets an error reply and ends the
+/// stream (what the TCP transport does): at most `MAX_LINE + 1` bytes of it are read.
+pub fn serve_stream_closing<R: Read, W: Write>(
+    template: &ServedController,
+    input: R,
+    output: W,
+) -> std::io::Result<u64> {
+    serve_stream_until(template, input, output, None, Overlong::Close)
+}
+
 /// Reads one line (with its newline, if any) into `line`, at most `MAX_LINE + 1` bytes.
 /// `Ok(true)`: a line (or the last bytes before end of input) is in `line`; `Ok(false)`: end
 /// of input with nothing read, or a stop while waiting. Read timeouts of the underlying stream

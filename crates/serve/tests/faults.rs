@@ -6,7 +6,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sightline_lti::{Controller, Mat, StateSpace};
 use sightline_serve::bench::{run_client, ClientPlan};
-use sightline_serve::server::{serve_stream, MAX_LINE};
+use sightline_serve::server::{serve_stream_closing, MAX_LINE};
 use sightline_serve::{ServedController, Server};
 use std::io::{BufRead, BufReader, ErrorKind, Read, Write};
 use std::net::{SocketAddr, TcpStream};
@@ -154,18 +154,21 @@ fn a_10_mb_line_is_refused_and_the_connection_closed() {
     server.shutdown();
 
     // Memory: the server takes in at most MAX_LINE + 1 bytes of the line (plus one read
-    // buffer) before it refuses it, so it cannot hold more.
+    // buffer of 64 KiB) before it refuses it, so it cannot hold more.
     let taken = Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let mut out = Vec::new();
     let input = Endless {
         left: 10 << 20,
         taken: taken.clone(),
     };
-    // On stdin/stdout the line is skipped, not closed: everything is read, but in bounded pieces.
-    serve_stream(&served(3, 2), input, &mut out).unwrap();
+    let lines = serve_stream_closing(&served(3, 2), input, &mut out).unwrap();
+    assert_eq!(lines, 1);
     assert!(String::from_utf8_lossy(&out).contains("longer than"));
-    assert_eq!(taken.load(Ordering::SeqCst), 10 << 20);
-    assert!(MAX_LINE < 10 << 20);
+    let n = taken.load(Ordering::SeqCst);
+    assert!(
+        n <= MAX_LINE + 1 + (1 << 16),
+        "{n} bytes of a 10 MB line read before refusing it"
+    );
 }
 
 #[test]
@@ -252,8 +255,11 @@ fn a_client_that_never_reads_stalls_only_itself_and_is_bounded() {
     // Others are served meanwhile, every reply checked.
     let run = run_client(addr, &ctrl, &plant(), plan(1, 2000)).unwrap();
     assert_eq!(run.steps, 2000);
-    // The stalled connection is still open (it is stalled, not dropped, within WRITE_TIMEOUT).
-    assert_eq!(server.live_connections(), 1);
+    // The stalled connection is still open (it is stalled, not dropped, within WRITE_TIMEOUT);
+    // the checked client's has ended.
+    eventually("only the stalled connection is open", || {
+        server.live_connections() == 1
+    });
     drop(slow);
     eventually("the stalled connection ends when its client goes", || {
         server.live_connections() == 0
@@ -367,9 +373,7 @@ fn a_short_soak_checks_every_reply_and_leaves_no_connection_behind() {
     );
     assert!(r.steps > 0);
     assert_eq!(r.after.live_connections, 0);
-    if let (Some(a), Some(b)) = (r.start.open_fds, r.after.open_fds) {
-        // Other tests of this binary run in parallel and hold sockets too: allow for theirs.
-        assert!(b <= a + 64, "descriptors {a} at the start, {b} after");
-    }
+    // (Open descriptors are a process-wide count, shared here with the other tests of this
+    // binary running in parallel; the soak in its own process checks them: BENCHMARKS.md.)
     assert!(r.samples.len() >= 2);
 }
