@@ -104,7 +104,8 @@ fn a_sweep_interrupted_after_0_some_or_all_cells_resumes_to_the_same_bytes() {
         assert_eq!(o.kept, finished, "finished cells are kept");
         assert_eq!(o.computed, 3 - finished, "only the others are computed");
         assert_eq!(o.discarded, 1, "the half-written cell is discarded");
-        assert_eq!(o.rows, full.rows);
+        // Rows hold NaN (not certified): compare their text.
+        assert_eq!(format!("{:?}", o.rows), format!("{:?}", full.rows));
         let got = files(&out);
         assert_eq!(
             got.iter().map(|(f, _)| f).collect::<Vec<_>>(),
