@@ -89,6 +89,10 @@ pub struct ExperimentArgs {
     pub config: Option<PathBuf>,
     #[command(flatten)]
     pub force: ForceArg,
+    /// Continue in an interrupted run's directory: a complete run of this config whose
+    /// files verify is kept; otherwise the run is redone (deterministic: the same files).
+    #[arg(long, conflicts_with = "force")]
+    pub resume: bool,
     /// Print the (default or given) experiment config as TOML and exit.
     #[arg(long)]
     pub print_config: bool,

@@ -93,6 +93,10 @@ pub struct ServeArgs {
     /// Do not pin the single client and its server thread to one CPU.
     #[arg(long)]
     no_pin: bool,
+    /// Soak instead for SECONDS: --clients clients connect, run and drop at random (seeded),
+    /// every reply checked; memory and descriptors reported.
+    #[arg(long, value_name = "SECONDS")]
+    soak: Option<f64>,
 }
 
 /// `bench cnn`.
@@ -160,6 +164,10 @@ pub struct ModeFlags {
     /// --serve: do not pin the single client and its server thread to one CPU.
     #[arg(long, requires = "serve")]
     no_pin: bool,
+    /// --serve: soak instead for SECONDS: --clients clients connect, run and drop at
+    /// random (seeded), every reply checked; memory and descriptors reported.
+    #[arg(long, value_name = "SECONDS", requires = "serve")]
+    soak: Option<f64>,
     /// Same as `bench cnn`.
     #[arg(long, group = "mode")]
     cnn: bool,
@@ -205,6 +213,7 @@ impl ModeFlags {
                 clients: f.clients,
                 seconds: f.seconds,
                 no_pin: f.no_pin,
+                soak: f.soak,
             }))
         } else if f.cnn {
             Some(What::Cnn(CnnArgs {
@@ -268,6 +277,9 @@ fn syntheses(runs: usize, quick: bool, json: bool) -> Result<i32, CliError> {
 }
 
 fn serve_bench(s: &ServeArgs, json: bool) -> Result<i32, CliError> {
+    if let Some(secs) = s.soak {
+        return serve::soak_command(&s.controller, secs, s.clients, json);
+    }
     if !(s.seconds.is_finite() && s.seconds >= 0.0) {
         return Err(CliError::Usage(format!(
             "--seconds {}: give a duration >= 0",

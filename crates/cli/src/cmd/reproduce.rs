@@ -65,9 +65,52 @@ fn print_config<T: serde::Serialize>(cfg: &T) -> Result<i32, CliError> {
 
 fn options(common: &ExperimentArgs) -> RunOptions {
     RunOptions {
-        force: common.force.force,
+        force: common.force.force || common.resume,
         progress: true,
         command_line: command_line(),
+    }
+}
+
+/// `reproduce --resume`: the exit code of the earlier run when `out` already holds the
+/// complete, verified run of `cfg` (nothing to do); `None` when the run must be done (again).
+fn resumed_complete<C: serde::Serialize>(
+    out: &std::path::Path,
+    cfg: &C,
+) -> Result<Option<i32>, CliError> {
+    use sightline_sim::resume::{existing_run, Existing};
+    match existing_run(out, cfg)? {
+        Existing::Complete => {
+            println!(
+                "{} already holds the complete run of this config; every file matches manifest.json (nothing recomputed)",
+                out.display()
+            );
+            // The exit code of that run: certificate violations are failures.
+            let violations = std::fs::read_to_string(out.join("results.json"))
+                .ok()
+                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+                .and_then(|v| v["certificate_violations"].as_u64())
+                .unwrap_or(0);
+            Ok(Some(if violations == 0 {
+                exit::OK
+            } else {
+                exit::FAILURE
+            }))
+        }
+        Existing::Changed(files) => {
+            eprintln!(
+                "resume: {} files of the earlier run changed or missing ({}); running again",
+                files.len(),
+                files.join(", ")
+            );
+            Ok(None)
+        }
+        Existing::Incomplete => {
+            eprintln!(
+                "resume: no complete run in {}; running (deterministic: the same files)",
+                out.display()
+            );
+            Ok(None)
+        }
     }
 }
 
@@ -94,6 +137,11 @@ pub fn run(experiment: Experiment) -> Result<i32, CliError> {
             }
             if common.print_config {
                 return print_config(&cfg);
+            }
+            if common.resume {
+                if let Some(code) = resumed_complete(&out, &cfg)? {
+                    return Ok(code);
+                }
             }
             let summary = sightline_sim::reproduce_synthetic(&cfg, &out, &options(&common))?;
             print!("{}", summary_text(&summary));
@@ -125,6 +173,11 @@ pub fn run(experiment: Experiment) -> Result<i32, CliError> {
             }
             let out = out
                 .unwrap_or_else(|| PathBuf::from(format!("out/dashboard-{}", cfg.map.kind.name())));
+            if common.resume {
+                if let Some(code) = resumed_complete(&out, &cfg)? {
+                    return Ok(code);
+                }
+            }
             let summary =
                 sightline_sim::dashboard::reproduce_dashboard(&cfg, &out, &options(&common))?;
             print!("{}", summary_text(&summary));

@@ -23,6 +23,9 @@ pub struct Args {
     shard: Option<String>,
     #[command(flatten)]
     force: ForceArg,
+    /// Continue an interrupted run in --out: finished cells (verified by hash) are kept.
+    #[arg(long, conflicts_with = "force")]
+    resume: bool,
 }
 
 /// `sweep` actions.
@@ -60,7 +63,20 @@ pub fn run(a: Args) -> Result<i32, CliError> {
             let out = a.out.ok_or_else(usage)?;
             let shard = a.shard.as_deref().map(sweep::Shard::parse).transpose()?;
             let plan = sweep::SweepPlan::load(&config)?;
-            let o = sweep::run_sweep(&plan, shard, &out, a.force.force, command_line())?;
+            let o = sweep::run_sweep_resumable(
+                &plan,
+                shard,
+                &out,
+                a.force.force,
+                a.resume,
+                command_line(),
+            )?;
+            if a.resume {
+                println!(
+                    "resumed: {} finished cells kept, {} computed, {} half-written or corrupt cell files discarded",
+                    o.kept, o.computed, o.discarded
+                );
+            }
             println!(
                 "{} cells in {:.1} s written to {} (cells.csv, heat maps, manifest.json)",
                 o.cells,
