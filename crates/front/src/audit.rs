@@ -13,7 +13,23 @@ pub fn default_state_space_steps(norm_horizon: usize) -> usize {
 }
 
 /// Audit a saved controller (validated first) against `spec`, or, when `None`, against the
-/// specification stored in the file.
+/// specification stored in the file: an adversarial search for disturbance and error
+/// sequences inside Theorem 4.1's assumptions; [`verdict`] says whether one broke the bound.
+///
+/// # Errors
+///
+/// As [`crate::certify::run`]; also [`CliError::Usage`] when the specification is not the
+/// waypoint task.
+///
+/// # Examples
+///
+/// ```no_run
+/// use sightline_front::{audit, Verdict};
+///
+/// let rep = audit::run("robust_l1.json".as_ref(), None, &Default::default())?;
+/// assert_eq!(audit::verdict(&rep), Verdict::Ok);
+/// # Ok::<(), sightline_front::Error>(())
+/// ```
 pub fn run(
     path: &std::path::Path,
     spec: Option<CertificateSpec>,

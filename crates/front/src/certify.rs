@@ -26,9 +26,43 @@ pub struct CertifyReport {
     pub infinite_horizon: Option<InfiniteHorizonNorms>,
 }
 
-/// Certify a saved controller (validated first: a file that fails validation is an error, exit
-/// code 2, never a certificate) against `spec`, or, when `None`, against the specification
-/// stored in the file.
+/// Certify a saved controller (validated first: a file that fails validation is an error of
+/// kind [`crate::ErrorKind::BadInput`], never a certificate) against `spec`, or, when `None`,
+/// against the specification stored in the file.
+///
+/// # Errors
+///
+/// An unreadable or invalid controller file; `spec` is `None` and the file stores no
+/// specification; an invalid specification. "Not certified" is `certified = false` in the
+/// report, not an error.
+///
+/// # Examples
+///
+/// ```
+/// use sightline_front::spec::{certificate_spec, ModelArgs};
+/// use sightline_front::{certify, config::Config, presets, synth};
+///
+/// let mut cfg = Config::from_toml(presets::preset("paper-waypoint")?, "preset paper-waypoint")?;
+/// cfg.synthesis.horizon = 20;
+/// let (s, report) = synth::run_nominal(&cfg)?;
+/// let dir = tempfile::tempdir().unwrap();
+/// let path = dir.path().join("k.json");
+/// let summary = serde_json::to_value(&report).unwrap();
+/// synth::save_controller(&path, &cfg.system, s.response.as_ref().unwrap(), summary)?;
+/// let model = ModelArgs {
+///     slope: Some(0.01),
+///     r0: Some(0.01),
+///     radius: Some(1.0),
+///     ..Default::default()
+/// };
+/// let spec = certificate_spec(None, &model, Some(0.05))?;
+/// let rep = certify::run(&path, Some(spec))?;
+/// // Theorem 4.1 uses ||Phi_xe||_L1 of the saved response (the synthesis reported the same).
+/// let l1 = report.norms.unwrap().phi_xe_l1;
+/// assert!((rep.certificate.inputs.phi_xe_l1 - l1).abs() <= 1e-9 * l1);
+/// assert_eq!(rep.certified, rep.certificate.verdict.is_certified());
+/// # Ok::<(), sightline_front::Error>(())
+/// ```
 pub fn run(
     path: &std::path::Path,
     spec: Option<CertificateSpec>,

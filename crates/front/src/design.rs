@@ -55,6 +55,16 @@ pub enum Radius {
     Given(f64),
 }
 
+/// # Examples
+///
+/// ```
+/// use sightline_front::design::Radius;
+///
+/// assert_eq!("auto".parse::<Radius>()?, Radius::Auto);
+/// assert_eq!("0.3".parse::<Radius>()?, Radius::Given(0.3));
+/// assert!("large".parse::<Radius>().is_err());
+/// # Ok::<(), sightline_front::Error>(())
+/// ```
 impl std::str::FromStr for Radius {
     type Err = CliError;
     /// `auto` or a number (`--radius`); the number is checked when the design starts.
@@ -1433,6 +1443,37 @@ pub fn summary_text(s: &DesignSummary, em: &ErrorModelFile) -> String {
 }
 
 /// Runs `design` and writes `DIR` (complete or absent). Returns the summary and the verdict.
+///
+/// # Errors
+///
+/// Bad input, each naming the offending file or value and the fix (an unreadable SYSTEM.toml,
+/// arrays of the wrong shape or with non-finite entries in TRAIN.npz, a radius <= 0, an
+/// existing `DIR` without `force`, ...), or an output that cannot be written. Infeasible, not
+/// solved and not certified designs are verdicts, with `DIR` written.
+///
+/// # Examples
+///
+/// ```no_run
+/// use sightline_front::design::{self, DesignArgs, Radius};
+/// use sightline_robust::synthesis::RobustObjective;
+///
+/// let o = design::run(&DesignArgs {
+///     system: "examples/design/SYSTEM.toml".into(),
+///     data: "examples/design/TRAIN.npz".into(),
+///     samples: None,
+///     reference: None,
+///     delta_ref: Some(0.01),
+///     r_ref: Some(0.05),
+///     radius: Radius::Auto,
+///     objective: Some(RobustObjective::L1),
+///     horizon: Some(50),
+///     out: "out/design".into(),
+///     force: true,
+///     command_line: Vec::new(),
+/// })?;
+/// println!("{:?}: gamma = {:?}", o.verdict, o.summary.gamma);
+/// # Ok::<(), sightline_front::Error>(())
+/// ```
 pub fn run(a: &DesignArgs) -> Result<Outcome, CliError> {
     let started = std::time::SystemTime::now();
     let t0 = std::time::Instant::now();

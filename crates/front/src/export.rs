@@ -21,6 +21,10 @@ pub fn save_paths(path: &Path) -> (PathBuf, PathBuf) {
 }
 
 /// Write the npz export of a controller file (atomically).
+///
+/// # Errors
+///
+/// The realisation cannot be densified ([`CliError::Deploy`]), or [`CliError::Write`].
 pub fn save_npz(path: &Path, file: &ControllerFile) -> Result<(), CliError> {
     let ss = &file.state_space;
     let (a, b, c, d) = (

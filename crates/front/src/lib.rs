@@ -1,11 +1,31 @@
 //! Sightline's front door: the library behind the `sightline` command.
 //!
 //! Everything a front end (the command line, a Python binding, a user's own program) needs to go
-//! from a plant and perception data to a certified controller: the synthesis config schema
-//! ([`config`]), the `design` pipeline ([`design`]), the controller and state-space file formats
-//! ([`synth`], [`controller_file`], [`ss_file`], [`export`]), certificate specifications
-//! ([`spec`]), and the `certify`, `audit` and `reduce` runs. Everything here returns typed
-//! errors; nothing prints or exits.
+//! from a plant and perception data to a certified controller:
+//!
+//! - the synthesis config schema ([`config`]) and the built-in configs ([`presets`]);
+//! - nominal and robust synthesis with their reports ([`synth::run_nominal`], [`robust::run`]);
+//! - the controller files: FIR ([`synth::save_controller`], [`synth::load_controller`],
+//!   validated by [`controller_file`]), state space ([`ss_file`]) and `.npz` ([`export`]);
+//! - certificate specifications ([`spec`]), the `certify`, `audit` and `reduce` runs;
+//! - the whole `design` pipeline ([`design::run`]: typed request in, a directory out);
+//! - frames of the built-in street scene ([`render`]) and the Section 4.4 report ([`necessity`]).
+//!
+//! Numerical outcomes are a [`Verdict`] returned with the result; an [`Error`] is bad input or
+//! I/O and says its [`ErrorKind`], so a front end maps it (to an exit code, an exception class)
+//! without matching nested variants. Nothing here prints results or exits.
+//!
+//! ```
+//! use sightline_front::{config::Config, presets, synth, ErrorKind, Verdict};
+//!
+//! let mut cfg = Config::from_toml(presets::preset("paper-waypoint")?, "preset paper-waypoint")?;
+//! cfg.synthesis.horizon = 20;
+//! let (s, _report) = synth::run_nominal(&cfg)?;
+//! assert_eq!(Verdict::of_status(s.status), Verdict::Ok);
+//! let err = presets::preset("no-such-preset").unwrap_err();
+//! assert_eq!(err.kind(), ErrorKind::BadInput);
+//! # Ok::<(), sightline_front::Error>(())
+//! ```
 
 pub mod audit;
 pub mod certify;

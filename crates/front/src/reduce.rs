@@ -284,7 +284,26 @@ fn row_for(
     }
 }
 
-/// Run `reduce` (module docs). Returns the report and the verdict: [`Verdict::Ok`] when the
+/// Run `reduce` (module docs).
+///
+/// # Examples
+///
+/// ```no_run
+/// use sightline_deploy::reduce::ReduceTarget;
+/// use sightline_front::{reduce, Verdict};
+///
+/// let (rep, verdict) = reduce::run(&reduce::ReduceArgs {
+///     input: "robust_l1.json".into(),
+///     target: ReduceTarget::Order(8),
+///     out: "k8.json".into(),
+///     force: false,
+///     table: Vec::new(),
+///     spec: None,
+/// })?;
+/// println!("order {}: {:?}", rep.order, verdict);
+/// # Ok::<(), sightline_front::Error>(())
+/// ```
+/// Returns the report and the verdict: [`Verdict::Ok`] when the
 /// reduced controller is certified, [`Verdict::NotCertified`] when it is not (the file is still
 /// written when its loop is stable).
 ///

@@ -83,7 +83,26 @@ pub fn robust_problem(cfg: &Config) -> Result<RobustProblem, CliError> {
     })
 }
 
-/// Run the robust synthesis.
+/// Run the robust synthesis of `cfg`'s `[robust]` table (Section 4.3: the `gamma` search,
+/// the certificate of Theorem 4.1 for the chosen controller), with its report.
+///
+/// # Errors
+///
+/// [`CliError::Invalid`] without a `[robust]` table, [`CliError::Robust`] for invalid problem
+/// data. Infeasibility is the report's `status` with a `diagnosis`, not an error.
+///
+/// # Examples
+///
+/// ```no_run
+/// use sightline_front::{config::Config, presets, robust, Verdict};
+///
+/// let text = presets::preset("paper-waypoint-robust")?;
+/// let cfg = Config::from_toml(text, "preset paper-waypoint-robust")?;
+/// let (r, report) = robust::run(&cfg)?;
+/// assert_eq!(Verdict::of_status(r.status), Verdict::Ok);
+/// assert!(report.gamma.unwrap() >= report.gamma_min.unwrap());
+/// # Ok::<(), sightline_front::Error>(())
+/// ```
 pub fn run(cfg: &Config) -> Result<(RobustSynthesis, RobustReport), CliError> {
     let p = robust_problem(cfg)?;
     let r = robust_synthesis(&p)?;

@@ -23,6 +23,34 @@ pub struct ModelArgs {
 }
 
 /// The certificate specification of `certify`/`audit`: a config's `[robust]` table, or the flags.
+///
+/// # Errors
+///
+/// An unreadable config or one without `[robust]`; a missing value (`slope`, `r0`, `radius`);
+/// neither or both of the waypoint task (`delta_ref` with `r_ref`) and `nominal_closeness`.
+///
+/// # Examples
+///
+/// ```
+/// use sightline_front::spec::{certificate_spec, ModelArgs};
+/// use sightline_robust::ClosenessSpec;
+///
+/// let model = ModelArgs {
+///     slope: Some(0.25),
+///     r0: Some(0.05),
+///     radius: Some(1.0),
+///     delta_ref: Some(0.01),
+///     r_ref: Some(0.05),
+///     tracking_states: None,
+/// };
+/// let spec = certificate_spec(None, &model, None)?;
+/// assert!(matches!(spec.closeness, ClosenessSpec::Waypoint { .. }));
+/// // Without the task, and without a closeness: bad input, saying what to give.
+/// let none = ModelArgs { delta_ref: None, r_ref: None, ..model };
+/// let err = certificate_spec(None, &none, None).unwrap_err();
+/// assert_eq!(err.kind(), sightline_front::ErrorKind::BadInput);
+/// # Ok::<(), sightline_front::Error>(())
+/// ```
 pub fn certificate_spec(
     config: Option<&Path>,
     model: &ModelArgs,

@@ -196,6 +196,11 @@ pub fn validate(file: &StateSpaceFile) -> Result<(), CliError> {
 }
 
 /// Read a controller file of either kind and validate it completely.
+///
+/// # Errors
+///
+/// [`CliError::Read`] (missing file), [`CliError::Parse`] (not JSON, or an unknown format or
+/// version), [`CliError::Invalid`] (a field fails validation, named with the fix).
 pub fn load_any(path: &Path) -> Result<AnyController, CliError> {
     let text = std::fs::read_to_string(path).map_err(|source| CliError::Read {
         path: path.display().to_string(),

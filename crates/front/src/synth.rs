@@ -156,7 +156,30 @@ pub struct ControllerFile {
 /// Conventions string stored in controller files.
 pub const CONVENTIONS: &str = "taps t = 0..=T are coefficients of z^-t; x_k = sum_{t>=1} phi_xw[t] H w_{k-t} + phi_xe[t] e_{k-t}; u_k = sum_{t>=0} phi_uw[t] H w_{k-t} + phi_ue[t] e_{k-t}; phi_ue[0] = D (feedthrough), all other tap-0 entries zero; matrices are arrays of rows; state_space matrices are {rows, cols, entries: [[row, col, value], ...]} zero-based; controller state = [beta_k..beta_{k-T+1}, y_{k-1}..y_{k-T}]";
 
-/// Write the controller file atomically.
+/// Write the controller file (format `sightline-controller` v1: the plant, the FIR response,
+/// its sparse realisation and `summary`) atomically: the complete file or nothing.
+///
+/// # Errors
+///
+/// [`CliError::Write`] when the file cannot be written.
+///
+/// # Examples
+///
+/// ```
+/// use sightline_front::{config::Config, presets, synth};
+///
+/// let mut cfg = Config::from_toml(presets::preset("paper-waypoint")?, "preset paper-waypoint")?;
+/// cfg.synthesis.horizon = 20;
+/// let (s, report) = synth::run_nominal(&cfg)?;
+/// let dir = tempfile::tempdir().unwrap();
+/// let path = dir.path().join("k.json");
+/// let summary = serde_json::to_value(&report).unwrap();
+/// synth::save_controller(&path, &cfg.system, s.response.as_ref().unwrap(), summary)?;
+/// // Reading validates everything (shapes, finiteness, the realisation against the taps).
+/// let file = synth::load_controller(&path)?;
+/// assert_eq!(file.response.horizon, 20);
+/// # Ok::<(), sightline_front::Error>(())
+/// ```
 pub fn save_controller(
     path: &std::path::Path,
     system: &StateSpace,
@@ -180,6 +203,11 @@ pub fn save_controller(
 }
 
 /// Read a controller file and validate it completely ([`crate::controller_file`]).
+///
+/// # Errors
+///
+/// [`CliError::Read`] (missing file), [`CliError::Parse`] (not JSON, or not a
+/// `sightline-controller` v1 file), [`CliError::Invalid`] (a field fails validation, named).
 pub fn load_controller(path: &std::path::Path) -> Result<ControllerFile, CliError> {
     let text = std::fs::read_to_string(path).map_err(|source| CliError::Read {
         path: path.display().to_string(),
@@ -262,7 +290,29 @@ pub fn print_human(r: &SynthReport) -> String {
     s
 }
 
-/// Run a nominal synthesis.
+/// Run a nominal synthesis: the problem of `cfg` (no `[robust]` table needed), solved and
+/// verified, with its report (the `synth --json` object).
+///
+/// # Errors
+///
+/// Invalid problem data ([`CliError::Sls`]: dimensions, horizon, weights). A numerical outcome
+/// (infeasible, iteration limit) is not an error: it is `Synthesis::status`
+/// ([`crate::Verdict::of_status`]).
+///
+/// # Examples
+///
+/// ```
+/// use sightline_front::{config::Config, presets, synth, Verdict};
+///
+/// let mut cfg = Config::from_toml(presets::preset("paper-waypoint")?, "preset paper-waypoint")?;
+/// cfg.synthesis.horizon = 20; // a short horizon keeps the example fast
+/// let (s, report) = synth::run_nominal(&cfg)?;
+/// assert_eq!(Verdict::of_status(s.status), Verdict::Ok);
+/// // The L1 objective is the norm of the weighted response, recomputed after the solve.
+/// let norms = report.norms.expect("solved");
+/// assert!((report.objective.unwrap() - norms.weighted_l1).abs() < 1e-6 * norms.weighted_l1);
+/// # Ok::<(), sightline_front::Error>(())
+/// ```
 pub fn run_nominal(cfg: &Config) -> Result<(Synthesis, SynthReport), CliError> {
     let problem = nominal_problem(cfg)?;
     let s = synthesize(&problem, &cfg.solver)?;

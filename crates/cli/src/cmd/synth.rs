@@ -45,16 +45,18 @@ pub fn run(a: Args) -> Result<i32, CliError> {
             "cannot be combined with --json: the solver's log is printed to stdout; drop one of them",
         ));
     }
+    // The JSON printed is the summary stored in the saved file (the same value).
     let (status, response, value) = if cfg.robust.is_some() {
         let (r, rep) = robust::run(&cfg)?;
-        output::emit(json, &rep, robust::print_human);
-        (r.status, r.response, serde_json::to_value(&rep))
+        let value = serde_json::to_value(&rep).expect("reports serialise");
+        output::emit(json, &value, |_| robust::print_human(&rep));
+        (r.status, r.response, value)
     } else {
         let (s, rep) = synth::run_nominal(&cfg)?;
-        output::emit(json, &rep, synth::print_human);
-        (s.status, s.response, serde_json::to_value(&rep))
+        let value = serde_json::to_value(&rep).expect("reports serialise");
+        output::emit(json, &value, |_| synth::print_human(&rep));
+        (s.status, s.response, value)
     };
-    let value = value.expect("reports serialise");
     let verdict = Verdict::of_status(status);
     let Some(path) = a.save else {
         return Ok(exit::of_verdict(verdict));
