@@ -97,7 +97,7 @@ fn a_missing_model_value_is_bad_input_naming_the_flag() {
     assert!(e.to_string().contains("--slope"), "{e}");
 }
 
-/// A controller saved and read back through the front door keeps its response exactly, and a
+/// A controller saved and read back through the front door keeps its response, and a
 /// file that is not a controller is bad input naming the file.
 #[test]
 fn controller_file_round_trip_and_bad_file() {
@@ -117,8 +117,17 @@ fn controller_file_round_trip_and_bad_file() {
     .unwrap();
     let back = synth::load_controller(&path).unwrap();
     assert_eq!(back.response.horizon, 10);
-    assert_eq!(back.response.phi_ue, resp.phi_ue);
-    assert_eq!(back.response.phi_xe, resp.phi_xe);
+    // JSON keeps every tap to the last bits (shortest round-trip decimal; 1e-15 relative
+    // allows for the parser's last-bit rounding).
+    for (a, b) in [
+        (&back.response.phi_ue, &resp.phi_ue),
+        (&back.response.phi_xe, &resp.phi_xe),
+    ] {
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).amax() <= 1e-15 * (1.0 + y.amax()));
+        }
+    }
     let bad = dir.path().join("bad.json");
     std::fs::write(&bad, "{\"format\": \"something else\"}").unwrap();
     let e = synth::load_controller(&bad).unwrap_err();
