@@ -242,7 +242,11 @@ mod tests {
     fn alpha_min_separates_feasible_from_infeasible_bounds() {
         let cfg = settings(30);
         let amin = alpha_min(&cfg).unwrap();
-        assert!(amin > 0.0 && amin.is_finite(), "{amin}");
+        // Closed-form lower bound: a constant sensor error e moves the double integrator's
+        // equilibrium to x = -e (the loop settles where u = 0, i.e. where y - r = 0), so every
+        // achievable FIR response has position DC gain sum_t [I 0] Phi_xe(t) = -I and
+        // ||[I 0] Phi_xe||_L1 >= 1.
+        assert!(amin >= 1.0 - 1e-7 && amin.is_finite(), "{amin}");
         let rp = robust(&cfg);
         let solve = |kind, alpha| {
             synthesize(
@@ -257,6 +261,21 @@ mod tests {
             assert!(above.status.has_solution(), "{:?}", above.status);
             let lhs = position_rows_l1(r);
             assert!(lhs <= 1.02 * amin * (1.0 + 1e-6), "{lhs} > {}", 1.02 * amin);
+            // The DC gain of the bound above (independent of the solver: summed taps).
+            let mut dc = Mat::zeros(2, 2);
+            for t in 0..=r.horizon {
+                for (k, &i) in [0usize, 2].iter().enumerate() {
+                    for j in 0..2 {
+                        dc[(k, j)] += r.phi_xe[t][(i, j)];
+                    }
+                }
+            }
+            // -I with the row condition [Phi_xw Phi_xe][zI - A; -C] = I at z = 1 ((I - A) has
+            // zero position columns); +I if the measurement enters with the other sign.
+            let i2 = Mat::identity(2, 2);
+            let minus = (&dc + &i2).abs().max();
+            let plus = (&dc - &i2).abs().max();
+            assert!(minus.min(plus) < 1e-6, "DC gain {dc}");
             // The synthesis layer's own recomputation agrees with the hand-written one.
             assert!((rp.norms(r).phi_xe_l1 - lhs).abs() <= 1e-9 * lhs.max(1.0));
             let below = solve(kind, 0.98 * amin);
