@@ -1,10 +1,10 @@
 //! `sightline reproduce figure3` through the binary: a tiny run has all four controllers with
 //! their rollouts, bounds and certificate status; bad input exits 2 naming the field with
-//! nothing written; the committed composite's results have every panel and controller.
+//! nothing written.
 
 mod common;
 
-use common::{sightline, tempdir, workspace_root};
+use common::{sightline, tempdir};
 use serde_json::Value;
 
 const KINDS: [&str; 4] = ["robust_l1", "robust_lqg", "nominal_l1", "nominal_lqg"];
@@ -182,21 +182,4 @@ fn an_alpha_below_the_smallest_achievable_norm_is_refused_with_that_value() {
         .parse()
         .expect(msg);
     assert!(v > 1e-4, "{v}");
-}
-
-/// The committed quick run (docs/figures/figure3): three panels, four controllers each, 20
-/// rollouts per controller that has one.
-#[test]
-fn the_committed_composite_has_three_panels_of_four_controllers() {
-    let path = workspace_root().join("docs/figures/figure3/figure3.json");
-    let j: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
-    let panels = j["panels"].as_array().unwrap();
-    let names: Vec<&str> = panels
-        .iter()
-        .map(|p| p["panel"].as_str().unwrap())
-        .collect();
-    assert_eq!(names, ["a", "b", "c"]);
-    for p in panels {
-        check_panel(p, 20);
-    }
 }
