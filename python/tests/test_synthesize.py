@@ -63,7 +63,7 @@ def test_config_file_equals_the_cli_json(cli):
 def test_robust_from_arrays_equals_the_config_file():
     A, B, C, H = paper_waypoint()
     model = sightline.ErrorModel(
-        slope=0.25, r0=0.05, radius=1.0, delta_ref=0.01, r_ref=0.05, tracking_states=[0, 2]
+        slope=0.25, r0=0.05, radius=1.0, delta_ref=0.01, r_ref=0.05
     )
     k = sightline.synthesize(A, B, C, H, robust=model)
     f = sightline.synthesize_config(ROOT / "examples/paper-waypoint-robust.toml")

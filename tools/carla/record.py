@@ -34,6 +34,7 @@ import csv
 import json
 import math
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -156,12 +157,12 @@ def read_route(path: str) -> List[Pose]:
 def check_pattern(pattern: str) -> str:
     """The pattern must hold one ``%d`` / ``%0Nd`` and end in ``.png``, ``.jpg`` or ``.jpeg``
     (the reader accepts the same; it tells PNG from JPEG by the file's contents)."""
-    try:
-        a, b = pattern % 1, pattern % 2
-    except (TypeError, ValueError):
-        raise ValueError(f"--pattern {pattern!r}: needs exactly one %d or %0Nd") from None
-    if a == b or "/" in pattern:
-        raise ValueError(f"--pattern {pattern!r}: a file name with the frame number (%06d.png)")
+    # The grammar of sightline_scene::recording::FramePattern: one %d or %0Nd, %% for a %.
+    if not re.fullmatch(r"(?:[^%]|%%)*%(?:0\d+)?d(?:[^%]|%%)*", pattern) or "/" in pattern:
+        raise ValueError(
+            f"--pattern {pattern!r}: a file name with exactly one %d or %0Nd for the frame number "
+            "(%06d.png)"
+        )
     if not pattern.lower().endswith((".png", ".jpg", ".jpeg")):
         raise ValueError(f"--pattern {pattern!r}: frames are .png or .jpg")
     return pattern

@@ -3,7 +3,7 @@
 //! A thin layer over the Sightline libraries: numpy arrays are checked (shape, dtype, finite
 //! entries, C order) and turned into the libraries' plain data, the library call runs with the
 //! Python interpreter lock released ([`Python::detach`]), and results come back as numpy arrays
-//! (moved, not copied: [`PyArray::from_owned_array`]) or as the same JSON objects the command
+//! (moved, not copied: `numpy::PyArray::from_owned_array`) or as the same JSON objects the command
 //! line prints. The public Python API, its docstrings and its type stubs live in
 //! `python/sightline/` (this module is private to it).
 //!
