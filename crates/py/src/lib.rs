@@ -195,7 +195,10 @@ fn checked<'py>(
         return Err(bad_input(
             py,
             name,
-            format!("entry {:?} = {v} is not a finite number", ndarray::Dimension::slice(&idx)),
+            format!(
+                "entry {:?} = {v} is not a finite number",
+                ndarray::Dimension::slice(&idx)
+            ),
         ));
     }
     Ok(arr.clone())
@@ -674,7 +677,9 @@ fn points(py: Python<'_>, name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<Ve
     let arr = checked(py, name, obj, 2)?;
     let ro = arr.readonly();
     let v = ro.as_array();
-    Ok(v.outer_iter().map(|row| row.iter().copied().collect()).collect())
+    Ok(v.outer_iter()
+        .map(|row| row.iter().copied().collect())
+        .collect())
 }
 
 /// `(R0, S(r), r)` from training points and their errors (`sightline_robust::fit`), with the
@@ -1246,8 +1251,10 @@ fn render<'py>(
         })
         .map_err(|e| bad_input(py, "width", e))?;
     let (w, h) = (frame.width as usize, frame.height as usize);
-    let rgb = Array3::from_shape_vec((h, w, 3), frame.rgb).map_err(|e| bad_input(py, "width", e))?;
-    let depth = Array2::from_shape_vec((h, w), frame.depth).map_err(|e| bad_input(py, "width", e))?;
+    let rgb =
+        Array3::from_shape_vec((h, w, 3), frame.rgb).map_err(|e| bad_input(py, "width", e))?;
+    let depth =
+        Array2::from_shape_vec((h, w), frame.depth).map_err(|e| bad_input(py, "width", e))?;
     Ok((
         PyArray3::from_owned_array(py, rgb),
         PyArray2::from_owned_array(py, depth),
