@@ -309,6 +309,11 @@ enum Command {
         /// Seed of the randomised search.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Negative control: compute the certificate with this slope instead of the
+        /// specification's, while the adversary keeps the specification's slope. Below the true
+        /// slope the certificate is wrong and the audit must report a violation (exit 6).
+        #[arg(long)]
+        certificate_slope: Option<f64>,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -856,6 +861,7 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             model,
             steps,
             seed,
+            certificate_slope,
             json,
         } => {
             let spec = given_spec(config.as_ref(), &model, None)?;
@@ -864,7 +870,10 @@ fn run(cli: Cli) -> Result<i32, CliError> {
                 seed,
                 ..Default::default()
             };
-            let rep = audit::run(&controller, spec, &settings)?;
+            let rep = match certificate_slope {
+                None => audit::run(&controller, spec, &settings)?,
+                Some(s) => audit::run_with_certificate_slope(&controller, spec, &settings, s)?,
+            };
             if json {
                 println!("{}", serde_json::to_string_pretty(&rep).expect("json"));
             } else {

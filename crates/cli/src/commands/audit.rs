@@ -60,6 +60,93 @@ pub fn run(
     }
 }
 
+/// A negative control of the audit: the certificate is computed with `certificate_slope` in
+/// place of the specification's slope `S`, while the adversary plays errors of the
+/// specification's slope (among them the slope-`S` error functions of `linear_feedback`). With
+/// `certificate_slope < S` the certificate is wrong, and an audit that works must report a
+/// violation (exit code 6); with `certificate_slope = S` this is [`run`].
+pub fn run_with_certificate_slope(
+    path: &std::path::Path,
+    spec: Option<CertificateSpec>,
+    settings: &AuditSettings,
+    certificate_slope: f64,
+) -> Result<AuditReport, CliError> {
+    if !(certificate_slope.is_finite() && certificate_slope >= 0.0) {
+        return Err(CliError::invalid(
+            "--certificate-slope",
+            format!("{certificate_slope}: expected a finite slope >= 0"),
+        ));
+    }
+    let any = load_any(path)?;
+    let (spec, _) = any.spec_or_stored(spec)?;
+    if !matches!(
+        spec.closeness,
+        sightline_robust::ClosenessSpec::Waypoint { .. }
+    ) {
+        return Err(CliError::Usage(
+            "audit needs the waypoint task (--delta-ref and --r-ref, or --config with a [robust] table)"
+                .into(),
+        ));
+    }
+    let claimed = CertificateSpec {
+        slope: certificate_slope,
+        ..spec.clone()
+    };
+    match any {
+        AnyController::Fir(file) => {
+            let r = &file.response;
+            let certificate = sightline_robust::certify_response(&file.system, r, &claimed)?;
+            // The FIR loop has taps 1..=T; later taps are zero, so padding with zeros to the
+            // `2 T + 1` steps of the default audit is exact.
+            let steps = settings.steps.unwrap_or(2 * r.horizon + 1);
+            let pad = |taps: &[sightline_lti::Mat]| -> Vec<sightline_lti::Mat> {
+                let (m, n) = taps[0].shape();
+                let mut v = taps.to_vec();
+                v.resize(steps.max(taps.len()), sightline_lti::Mat::zeros(m, n));
+                v
+            };
+            let settings = AuditSettings {
+                steps: Some(steps),
+                ..settings.clone()
+            };
+            Ok(audit_taps(
+                &file.system,
+                &pad(&r.phi_xw),
+                &pad(&r.phi_xe),
+                certificate,
+                &spec,
+                &settings,
+            )?)
+        }
+        AnyController::StateSpace(file) => {
+            let (_, norms) = certify_state_space(&file.system, &file.controller, &spec)?;
+            let certificate = sightline_robust::certify_norms(
+                &claimed,
+                &sightline_robust::RobustNorms {
+                    phi_xe_l1: norms.phi_xe_tracked.upper,
+                    phi_xw_h_tracking_l1: norms.phi_xw_h_tracked.upper,
+                },
+            )?;
+            let steps = settings
+                .steps
+                .unwrap_or_else(|| default_state_space_steps(norms.horizon));
+            let taps = closed_loop_responses(&file.system, &file.controller, steps.max(2) - 1)?;
+            let settings = AuditSettings {
+                steps: Some(steps),
+                ..settings.clone()
+            };
+            Ok(audit_taps(
+                &file.system,
+                &taps.phi_xw,
+                &taps.phi_xe,
+                certificate,
+                &spec,
+                &settings,
+            )?)
+        }
+    }
+}
+
 /// Exit code of an audit: 0 without a violation, [`VIOLATION`] with one.
 pub fn exit_code(r: &AuditReport) -> i32 {
     if r.violation {
