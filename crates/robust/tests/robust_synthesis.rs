@@ -351,28 +351,91 @@ fn nominal_l1_returns_the_solver_status() {
     assert_eq!(ok.status, SynthesisStatus::Optimal);
 }
 
-/// Regression (issue 7, item 4): the nominal LQG certificate used the closed-loop response cut
-/// at `T`, whose tail is not small. It must use infinite-horizon norms: at least the norms of a
-/// truncation 40 times longer (computed here independently from the state-space loop), and
-/// within the stated tail tolerance of them.
+/// The closed-loop state matrix of plant and state-space controller, written out here:
+/// `[[A + B D_K C, B C_K], [B_K C, A_K]]`.
+fn closed_loop_a(sys: &StateSpace, k: &sightline_lti::StateSpaceController) -> Mat {
+    let (n, nk) = (sys.n(), k.ak.nrows());
+    let mut a = Mat::zeros(n + nk, n + nk);
+    a.view_mut((0, 0), (n, n))
+        .copy_from(&(sys.a() + sys.b() * &k.dk * sys.c()));
+    a.view_mut((0, n), (n, nk)).copy_from(&(sys.b() * &k.ck));
+    a.view_mut((n, 0), (nk, n)).copy_from(&(&k.bk * sys.c()));
+    a.view_mut((n, n), (nk, nk)).copy_from(&k.ak);
+    a
+}
+
+/// The nominal LQG certificate must never come from the closed-loop response cut at `T` (whose
+/// tail is not small): only from infinite-horizon norms with a proven tail bound. For the
+/// paper's waypoint plant no such bound exists within the limits: the process noise enters
+/// the positions only (`H = -[e_1 e_3]`), so the Kalman filter's velocity gain is tiny and the
+/// closed loop keeps a pole at spectral radius 0.99998 (computed here from the eigenvalues of
+/// the closed-loop matrix). The design is therefore *not certified*, with that reason, and no
+/// certificate of any kind is returned. The README says so ("nominal LQG is not certified").
 #[test]
-fn nominal_lqg_certificate_uses_infinite_horizon_norms() {
+fn nominal_lqg_is_not_certified_without_a_proven_infinite_horizon_norm() {
     let mut p = problem(50, false, RobustObjective::L1);
     p.task.tracking_states = Some(vec![0, 2]);
     let d = nominal_lqg(&p, 0.05).unwrap();
-    let Some(inf) = d.infinite_norms.as_ref() else {
-        // The proven tail bound was not reached within the limits (the regularised Kalman filter
-        // leaves closed-loop poles very close to 1): then there is no certificate at all, with
-        // the reason, never one from the truncated response.
-        let why = d.diagnosis.clone().unwrap_or_default();
-        eprintln!("nominal LQG not certified: {why}");
-        assert!(d.certificate.is_none());
-        assert!(why.contains("no proven infinite-horizon norm"), "{why}");
-        return;
+    assert_eq!(d.status, SynthesisStatus::Optimal);
+    let ctrl = d.state_space.as_ref().expect("the LQG controller");
+    let rho = closed_loop_a(&p.system, ctrl)
+        .complex_eigenvalues()
+        .iter()
+        .map(|z| z.norm())
+        .fold(0.0, f64::max);
+    assert!(
+        (0.9999..1.0).contains(&rho),
+        "spectral radius {rho}: not the near-marginal loop this test is about"
+    );
+    assert!(d.infinite_norms.is_none(), "a proven norm at rho = {rho}");
+    assert!(d.certificate.is_none(), "a certificate without a proven norm");
+    let why = d.diagnosis.clone().unwrap_or_default();
+    assert!(why.contains("no proven infinite-horizon norm"), "{why}");
+    assert!(why.contains("spectral radius 0.9999"), "{why}");
+    // The truncated response at T = 50 would have looked certifiable: its norm is far below the
+    // norm of a truncation 1000 times longer (computed here from the state-space loop), so a
+    // certificate from it would be wrong.
+    let sel = Mat::from_fn(2, 4, |i, j| if j == 2 * i { 1.0 } else { 0.0 });
+    let l1_xe = |t: usize| {
+        let cl = sightline_lti::closed_loop_responses(&p.system, ctrl, t).unwrap();
+        let xe: Vec<Mat> = cl.phi_xe.iter().map(|f| &sel * f).collect();
+        sightline_sls::norms::l1(&xe)
     };
-    let cert = d.certificate.as_ref().unwrap();
-    assert_eq!(cert.inputs.phi_xe_l1, inf.phi_xe_tracked.upper);
+    let (short, long) = (l1_xe(50), l1_xe(50_000));
+    assert!(short < long - 1e-6, "T = 50: {short}, T = 50000: {long}");
+}
+
+/// A nominal LQG loop that is well damped is certified over the infinite horizon: the
+/// certificate's norm is at least the norm of a truncation 40 times longer than the proven
+/// horizon (computed here from the state-space loop) and within the stated tail tolerance of it.
+/// Process noise on every state (`H = I`) keeps the Kalman gain away from zero.
+#[test]
+fn nominal_lqg_certificate_uses_infinite_horizon_norms() {
+    let mut p = problem(50, false, RobustObjective::L1);
+    let s = &p.system;
+    p.system = StateSpace::new(
+        s.a().clone(),
+        s.b().clone(),
+        s.c().clone(),
+        Some(Mat::identity(4, 4)),
+    )
+    .unwrap();
+    p.task.tracking_states = Some(vec![0, 2]);
+    let d = nominal_lqg(&p, 0.05).unwrap();
     let ctrl = d.state_space.as_ref().unwrap();
+    let rho = closed_loop_a(&p.system, ctrl)
+        .complex_eigenvalues()
+        .iter()
+        .map(|z| z.norm())
+        .fold(0.0, f64::max);
+    let inf = d.infinite_norms.as_ref().unwrap_or_else(|| {
+        panic!(
+            "no infinite-horizon norms at spectral radius {rho}: {:?}",
+            d.diagnosis
+        )
+    });
+    let cert = d.certificate.as_ref().expect("a certificate from the proven norms");
+    assert_eq!(cert.inputs.phi_xe_l1, inf.phi_xe_tracked.upper);
     let long = sightline_lti::closed_loop_responses(&p.system, ctrl, 40 * inf.horizon).unwrap();
     let sel = Mat::from_fn(2, 4, |i, j| if j == 2 * i { 1.0 } else { 0.0 });
     let xe: Vec<Mat> = long.phi_xe.iter().map(|f| &sel * f).collect();
@@ -392,12 +455,17 @@ fn nominal_lqg_certificate_uses_infinite_horizon_norms() {
     );
     assert!(cert.inputs.phi_xe_l1 - xe_long <= 1e-8 * xe_long.max(1.0));
     assert!(inf.phi_xw_h_tracked.upper >= trk_long);
-    // The truncated response (T = 50) under-estimates the norm: the old certificate was too
-    // optimistic.
+    assert!(inf.phi_xw_h_tracked.upper - trk_long <= 1e-8 * trk_long.max(1.0));
+    // The truncated response (T = 50) under-estimates the norm.
     let short = d.response.as_ref().unwrap();
     let xe_t: Vec<Mat> = short.phi_xe.iter().map(|f| &sel * f).collect();
     assert!(
-        sightline_sls::norms::l1(&xe_t) < xe_long - 1e-6,
-        "the T = 50 truncation is not shorter than the infinite norm"
+        sightline_sls::norms::l1(&xe_t) <= xe_long,
+        "the T = 50 truncation is longer than the infinite norm"
     );
+    // The certificate is Theorem 4.1 on these norms, written out (S = 0.25, R0 = 0.05, r = 1,
+    // Delta_ref = 0.01, r_ref = 0.05).
+    let (a, b) = (inf.phi_xe_tracked.upper, inf.phi_xw_h_tracked.upper);
+    let lhs = 0.25 * a + (0.05 * a + 0.01 * b + 0.05) / 1.0;
+    assert_eq!(cert.verdict.is_certified(), lhs < 1.0, "row {lhs}");
 }
