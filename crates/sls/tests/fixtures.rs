@@ -187,3 +187,82 @@ fn h2_fir_optimum_approaches_lqg() {
         }
     }
 }
+
+/// The full optimal responses of the four T = 10 paper-waypoint problems
+/// (`paper_waypoint_T10_taps.json`, `taps.{xw,xe,uw,ue}[t]`, the coefficient of `z^-t`,
+/// `t = 0..=T`): the H2 optimum is unique, so every tap must agree; the L1 optimum is one vertex
+/// of a degenerate LP, so there the reference taps must be a feasible response (the plant's
+/// achievability recursion, checked here) with the same L1 objective, and ours the same value.
+#[test]
+fn paper_waypoint_t10_taps_match_reference() {
+    let fx = load("paper_waypoint_T10_taps.json");
+    let s = system(&fx["systems"]["paper-waypoint"]);
+    let taps = |p: &Value, k: &str| -> Vec<Mat> {
+        p["taps"][k].as_array().unwrap().iter().map(mat).collect()
+    };
+    let mut h2_seen = 0;
+    for p in fx["problems"].as_array().unwrap() {
+        let t = p["horizon"].as_u64().unwrap() as usize;
+        assert_eq!(t, 10);
+        let ft = p["feedthrough"].as_bool().unwrap();
+        let kind = p["objective"].as_str().unwrap();
+        let eps_w = p["parameters"]["eps_w"].as_f64().unwrap();
+        let eps_e = p["parameters"]["eps_e"].as_f64().unwrap();
+        let w = weighted(&s, eps_w, eps_e);
+        let obj = match kind {
+            "l1" => Objective::L1(w),
+            "h2_squared" => Objective::H2Squared(w),
+            other => panic!("unexpected objective {other}"),
+        };
+        let prob = SynthesisProblem::new(s.sys.clone(), t, ft, obj, vec![]).unwrap();
+        let r = synthesize(&prob, &SolverSettings::default()).unwrap();
+        let label = format!("T10 ft={ft} {kind}");
+        assert_eq!(r.status, SynthesisStatus::Optimal, "{label}");
+        check(&label, r.objective, p["optimal_value"].as_f64().unwrap());
+        let (xw, xe, uw, ue) = (taps(p, "xw"), taps(p, "xe"), taps(p, "uw"), taps(p, "ue"));
+        for v in [&xw, &xe, &uw, &ue] {
+            assert_eq!(v.len(), t + 1, "{label}: taps 0..=T");
+        }
+        // The reference is achievable (row recursion, tap convention of docs/CONVENTIONS.md):
+        // Phi_xw(1) = I, Phi_xw(t+1) = A Phi_xw(t) + B Phi_uw(t), Phi_xe(1) = B Phi_ue(0),
+        // Phi_xe(t+1) = A Phi_xe(t) + B Phi_ue(t), and Phi(T+1) = 0.
+        let (a, b) = (s.sys.a(), s.sys.b());
+        let n = a.nrows();
+        let mut res: f64 = (&xw[1] - Mat::identity(n, n)).amax();
+        res = res.max((&xe[1] - b * &ue[0]).amax());
+        for k in 1..t {
+            res = res.max((&xw[k + 1] - a * &xw[k] - b * &uw[k]).amax());
+            res = res.max((&xe[k + 1] - a * &xe[k] - b * &ue[k]).amax());
+        }
+        res = res.max((a * &xw[t] + b * &uw[t]).amax());
+        res = res.max((a * &xe[t] + b * &ue[t]).amax());
+        assert!(res < 1e-7, "{label}: reference taps not achievable ({res:e})");
+        if !ft {
+            assert_eq!(ue[0].amax(), 0.0, "{label}: strictly proper reference");
+        }
+        if kind == "h2_squared" {
+            h2_seen += 1;
+            let ours = r.response.as_ref().unwrap();
+            let scale = [&xw, &xe, &uw, &ue]
+                .iter()
+                .flat_map(|v| v.iter().map(|m| m.amax()))
+                .fold(0.0, f64::max);
+            let mut diff: f64 = 0.0;
+            for (mine, theirs) in [
+                (&ours.phi_xw, &xw),
+                (&ours.phi_xe, &xe),
+                (&ours.phi_uw, &uw),
+                (&ours.phi_ue, &ue),
+            ] {
+                for (m, r) in mine.iter().zip(theirs.iter()) {
+                    diff = diff.max((m - r).amax());
+                }
+            }
+            assert!(
+                diff <= 1e-5 * scale,
+                "{label}: taps differ by {diff:e} (scale {scale})"
+            );
+        }
+    }
+    assert_eq!(h2_seen, 2, "both conventions of the unique H2 optimum");
+}

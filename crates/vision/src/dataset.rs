@@ -418,10 +418,12 @@ mod tests {
         }
     }
 
-    /// Interoperability with numpy itself when python3 + numpy are installed; skipped with a
-    /// warning otherwise, and a failure when `SIGHTLINE_REQUIRE_NUMPY` is set (as in CI).
+    /// Interoperability with numpy itself. The one optional test of the suite (named so): it
+    /// needs python3 with numpy, which `.ci/run` installs (and sets `SIGHTLINE_REQUIRE_NUMPY=1`,
+    /// so that there a missing numpy is a failure); elsewhere, without numpy, it prints that it
+    /// did not run.
     #[test]
-    fn numpy_reads_what_we_write() {
+    fn optional_numpy_reads_what_we_write() {
         let probe = std::process::Command::new("python3")
             .args(["-c", "import numpy"])
             .output();
@@ -432,7 +434,7 @@ mod tests {
                 std::env::var_os("SIGHTLINE_REQUIRE_NUMPY").is_none(),
                 "SIGHTLINE_REQUIRE_NUMPY is set but python3 cannot import numpy"
             );
-            eprintln!("WARNING: python3 with numpy not available; numpy_reads_what_we_write did NOT run (set SIGHTLINE_REQUIRE_NUMPY=1 to make this a failure)");
+            eprintln!("WARNING: python3 with numpy not available; optional_numpy_reads_what_we_write did NOT run (set SIGHTLINE_REQUIRE_NUMPY=1 to make this a failure)");
             return;
         }
         let ds = PerceptionDataset::render(&small_camera(0.0), &states(), &position_matrix(), 0)

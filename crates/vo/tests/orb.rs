@@ -226,14 +226,29 @@ fn keypoints_are_spread_over_the_image() {
 }
 
 /// The run-time dispatched extractor (AVX2 where the CPU has it) gives exactly the features of
-/// the portable code path, and the image pyramid's levels are what `resize_bilinear` of the
-/// previous level gives.
+/// the portable code path. On a CPU without AVX2 both calls run the portable code, so the
+/// comparison could not fail there: the test says so and fails, unless
+/// `SIGHTLINE_ALLOW_NO_AVX2=1` declares that such a machine is expected (then only the portable
+/// path's feature count is checked).
 #[test]
 fn dispatched_and_portable_extraction_agree_exactly() {
     let img = texture(320, 240, 5);
     let ex = OrbExtractor::new(OrbSettings::default()).unwrap();
-    let a = ex.extract(&img).unwrap();
     let b = ex.extract_impl(&img).unwrap();
-    assert!(a.len() > 300, "{}", a.len());
+    assert!(b.len() > 300, "{}", b.len());
+    #[cfg(target_arch = "x86_64")]
+    let avx2 = std::arch::is_x86_feature_detected!("avx2");
+    #[cfg(not(target_arch = "x86_64"))]
+    let avx2 = false;
+    if !avx2 {
+        assert!(
+            std::env::var_os("SIGHTLINE_ALLOW_NO_AVX2").is_some(),
+            "this CPU has no AVX2: the dispatched extractor is the portable one, so comparing \
+             them tests nothing here (set SIGHTLINE_ALLOW_NO_AVX2=1 to accept that)"
+        );
+        eprintln!("no AVX2: dispatched == portable by construction; only the count was checked");
+        return;
+    }
+    let a = ex.extract(&img).unwrap();
     assert_eq!(a, b);
 }
