@@ -151,8 +151,6 @@ fn reproduce_dashboard_vo_tiny_run() {
             "vo.toml",
             "--out",
             "vo",
-            "--rollouts",
-            "1",
         ],
     );
     assert!(
@@ -166,27 +164,42 @@ fn reproduce_dashboard_vo_tiny_run() {
     assert_eq!(controllers.len(), 4);
     for c in controllers {
         let n = c["rollouts"].as_u64().unwrap();
-        assert!(n <= 1, "{c:#}");
+        assert!(n <= 2, "{c:#}");
     }
     assert!(d.join("vo/manifest.json").exists());
 }
 
-/// Shrink a dashboard config (as printed) to a run of seconds.
-pub fn tiny_dashboard(cfg: &mut toml::Table) {
-    let set = |cfg: &mut toml::Table, table: &str, key: &str, v: toml::Value| {
-        if let Some(t) = cfg.get_mut(table).and_then(|t| t.as_table_mut()) {
-            if t.contains_key(key) {
-                t.insert(key.into(), v);
-            }
-        }
-    };
-    set(cfg, "rollouts", "count", toml::Value::Integer(1));
-    set(cfg, "rollouts", "steps", toml::Value::Integer(10));
-    set(cfg, "training", "trajectories", toml::Value::Integer(1));
-    set(cfg, "training", "steps", toml::Value::Integer(30));
-    set(cfg, "error_model", "test_points", toml::Value::Integer(0));
-    set(cfg, "error_model", "grid_points_per_axis", toml::Value::Integer(2));
-    set(cfg, "synthesis", "horizon", toml::Value::Integer(20));
+/// Set `path` (dotted) in a TOML table, creating tables on the way.
+fn set(cfg: &mut toml::Table, path: &str, v: toml::Value) {
+    let keys: Vec<&str> = path.split('.').collect();
+    let mut t = cfg;
+    for k in &keys[..keys.len() - 1] {
+        t = t
+            .entry(k.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .unwrap_or_else(|| panic!("{k} is not a table"));
+    }
+    t.insert(keys[keys.len() - 1].to_string(), v);
+}
+
+/// Shrink a printed `--map vo` config to a run of seconds (the sizes of
+/// `crates/sim/tests/dashboard_vo.rs`: 240 x 180 frames, a 60-frame database, short rollouts).
+fn tiny_dashboard(cfg: &mut toml::Table) {
+    use toml::Value::{Float, Integer};
+    let m = cfg["plant"]["metres_per_unit"].as_float().expect("plant.metres_per_unit");
+    set(cfg, "camera.width", Integer(240));
+    set(cfg, "camera.height", Integer(180));
+    set(cfg, "map.vo.database_frames", Integer(60));
+    set(cfg, "map.vo.profile_frames_per_pose", Integer(1));
+    set(cfg, "map.vo.profile_radius", Float(4.0));
+    set(cfg, "map.vo.localisation.orb.n_features", Integer(1000));
+    set(cfg, "error_model.radius", Float(0.75 / m));
+    set(cfg, "error_model.test_points", Integer(12));
+    set(cfg, "synthesis.horizon", Integer(40));
+    set(cfg, "rollouts.count", Integer(2));
+    set(cfg, "rollouts.steps", Integer(30));
+    set(cfg, "output.contact_sheet_frames", Integer(0));
 }
 
 /// The `bench` modes that run in seconds: each exits 0 and prints JSON with its keys.

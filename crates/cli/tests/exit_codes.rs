@@ -198,3 +198,17 @@ fn bad_input_exits_2() {
     let run = sightline(d, &["synth", "--preset", "no-such-preset"]);
     assert_eq!(run.code, Some(2), "{}", run.describe());
 }
+
+/// Exit 1: an output file that cannot be written (its directory is a regular file), from a
+/// command whose computation succeeded; nothing is left behind.
+#[test]
+fn unwritable_output_exits_1() {
+    let dir = tempdir();
+    let d = dir.path();
+    std::fs::write(d.join("cfg.toml"), robust_config(30, 0.25)).unwrap();
+    std::fs::write(d.join("file"), "a regular file").unwrap();
+    let run = sightline(d, &["synth", "cfg.toml", "--save", "file/k.json"]);
+    assert_eq!(run.code, Some(1), "{}", run.describe());
+    assert_eq!(std::fs::read_to_string(d.join("file")).unwrap(), "a regular file");
+    assert_eq!(common::entries(d), vec!["cfg.toml", "file"]);
+}
