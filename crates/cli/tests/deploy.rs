@@ -148,7 +148,11 @@ fn serve_stdio_answers_line_by_line() {
     // u_0 = D y_0 (feedthrough), then (the bad line is not a step) u_1 = C B y_0 + D 0.
     let mut npz = NpzReader::new(std::fs::File::open(dir.path().join("ctl.npz")).unwrap()).unwrap();
     let get2 = |npz: &mut NpzReader<_>, k: &str| -> Array2<f64> { npz.by_name(k).unwrap() };
-    let (b, c, d) = (get2(&mut npz, "B"), get2(&mut npz, "C"), get2(&mut npz, "D"));
+    let (b, c, d) = (
+        get2(&mut npz, "B"),
+        get2(&mut npz, "C"),
+        get2(&mut npz, "D"),
+    );
     let y0 = [0.5, 0.0];
     let u0 = mat_vec(&d, &y0);
     let u1 = mat_vec(&c, &mat_vec(&b, &y0));
@@ -164,10 +168,16 @@ fn serve_stdio_answers_line_by_line() {
         let u = got(reply);
         assert_eq!(u.len(), want.len(), "{reply}");
         for (a, w) in u.iter().zip(want.iter()) {
-            assert!((a - w).abs() <= 1e-12 * w.abs().max(1e-300) + 1e-15, "{reply}: {u:?} vs {want:?}");
+            assert!(
+                (a - w).abs() <= 1e-12 * w.abs().max(1e-300) + 1e-15,
+                "{reply}: {u:?} vs {want:?}"
+            );
         }
     }
-    assert!(u0[0].abs() > 1e-6, "feedthrough: D y_0 = {u0:?} is not zero");
+    assert!(
+        u0[0].abs() > 1e-6,
+        "feedthrough: D y_0 = {u0:?} is not zero"
+    );
     assert_eq!(replies[1]["line"], 2);
     assert_eq!(replies[2]["k"], 1);
     assert_eq!(replies[3]["state"]["k"], 2);

@@ -57,7 +57,10 @@ fn sweep_shards_merged_and_one_thread_are_byte_identical() {
         );
         assert_eq!(run.code, Some(0), "{}", run.describe());
     }
-    let run = sightline(d, &["sweep", "merge", "shard1", "shard2", "--out", "merged"]);
+    let run = sightline(
+        d,
+        &["sweep", "merge", "shard1", "shard2", "--out", "merged"],
+    );
     assert_eq!(run.code, Some(0), "{}", run.describe());
     let one = run_env(
         d,
@@ -79,7 +82,11 @@ fn sweep_shards_merged_and_one_thread_are_byte_identical() {
     assert_eq!(text.lines().count(), 1 + 2 * 4, "{text}");
     let s1 = String::from_utf8(read("shard1")).unwrap();
     assert_eq!(s1.lines().count(), 1 + 4, "{s1}");
-    assert!(text.lines().next().unwrap().starts_with("cell,camera.sigma_fraction,"));
+    assert!(text
+        .lines()
+        .next()
+        .unwrap()
+        .starts_with("cell,camera.sigma_fraction,"));
     for f in ["sweep.json", "manifest.json"] {
         assert!(d.join("merged").join(f).exists(), "merged lacks {f}");
     }
@@ -97,7 +104,10 @@ fn necessity_reproduces_the_papers_slope() {
     let s = r["slope"].as_f64().unwrap();
     let xe = r["phi_xe_l1"].as_f64().unwrap();
     assert!((s - 0.276).abs() <= 5e-4, "S = {s}, the paper: 0.276");
-    assert!((s * xe - 1.0).abs() <= 1e-12, "S = 1/||Phi_xe||: {s} * {xe}");
+    assert!(
+        (s * xe - 1.0).abs() <= 1e-12,
+        "S = 1/||Phi_xe||: {s} * {xe}"
+    );
     assert_eq!(r["j_matches_paper"], true);
     let j: Vec<Vec<f64>> = serde_json::from_value(r["j"].clone()).unwrap();
     for (row, want) in j.iter().zip([[-s, 0.0], [-s, 0.0]]) {
@@ -153,11 +163,7 @@ fn reproduce_dashboard_vo_tiny_run() {
             "vo",
         ],
     );
-    assert!(
-        matches!(run.code, Some(0)),
-        "{}",
-        run.describe()
-    );
+    assert!(matches!(run.code, Some(0)), "{}", run.describe());
     let summary: Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("vo/summary.json")).unwrap()).unwrap();
     let controllers = summary["controllers"].as_array().unwrap();
@@ -187,7 +193,9 @@ fn set(cfg: &mut toml::Table, path: &str, v: toml::Value) {
 /// `crates/sim/tests/dashboard_vo.rs`: 240 x 180 frames, a 60-frame database, short rollouts).
 fn tiny_dashboard(cfg: &mut toml::Table) {
     use toml::Value::{Float, Integer};
-    let m = cfg["plant"]["metres_per_unit"].as_float().expect("plant.metres_per_unit");
+    let m = cfg["plant"]["metres_per_unit"]
+        .as_float()
+        .expect("plant.metres_per_unit");
     set(cfg, "camera.width", Integer(240));
     set(cfg, "camera.height", Integer(180));
     set(cfg, "map.vo.database_frames", Integer(60));
@@ -213,7 +221,15 @@ fn bench_modes_run_and_print_their_keys() {
     let run = sightline(d, &["bench", "--audit", "--runs", "1", "--json"]);
     assert_eq!(run.code, Some(0), "{}", run.describe());
     let a = json(&run.stdout);
-    for k in ["case", "runs", "median_seconds", "min_seconds", "worst_found", "bound", "violation"] {
+    for k in [
+        "case",
+        "runs",
+        "median_seconds",
+        "min_seconds",
+        "worst_found",
+        "bound",
+        "violation",
+    ] {
         assert!(a.get(k).is_some(), "bench --audit lacks {k}: {a:#}");
     }
     assert_eq!(a["violation"], false);

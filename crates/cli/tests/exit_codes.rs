@@ -35,7 +35,11 @@ fn taps(v: &Value) -> Vec<Vec<Vec<f64>>> {
 /// `max_i sum_t sum_j |F(t)_ij|`, rows `rows` only.
 fn l1_rows(f: &[Vec<Vec<f64>>], rows: &[usize]) -> f64 {
     rows.iter()
-        .map(|&i| f.iter().map(|m| m[i].iter().map(|x| x.abs()).sum::<f64>()).sum::<f64>())
+        .map(|&i| {
+            f.iter()
+                .map(|m| m[i].iter().map(|x| x.abs()).sum::<f64>())
+                .sum::<f64>()
+        })
         .fold(0.0, f64::max)
 }
 
@@ -60,7 +64,15 @@ fn file_norms(file: &Value) -> (f64, f64) {
 
 /// Theorem 4.1 with Prop. 4.3's closeness, written out: `(gamma, bound)` or `None` when
 /// `S ||Phi_xe|| + (R0 ||Phi_xe|| + closeness)/r >= 1`.
-fn theorem_4_1(s: f64, r0: f64, r: f64, dref: f64, rref: f64, xe: f64, xwh: f64) -> Option<(f64, f64)> {
+fn theorem_4_1(
+    s: f64,
+    r0: f64,
+    r: f64,
+    dref: f64,
+    rref: f64,
+    xe: f64,
+    xwh: f64,
+) -> Option<(f64, f64)> {
     let closeness = dref * xwh + rref;
     let lhs = s * xe + (r0 * xe + closeness) / r;
     (lhs < 1.0).then(|| {
@@ -76,7 +88,7 @@ fn theorem_4_1(s: f64, r0: f64, r: f64, dref: f64, rref: f64, xe: f64, xwh: f64)
 fn audit_catches_a_certificate_with_a_slope_below_the_true_one_exit_6() {
     let dir = tempdir();
     let d = dir.path();
-    std::fs::write(d.join("cfg.toml"), robust_config(30, 0.25)).unwrap();
+    std::fs::write(d.join("cfg.toml"), robust_config(200, 0.25)).unwrap();
     let run = sightline(d, &["synth", "cfg.toml", "--save", "k.json"]);
     assert_eq!(run.code, Some(0), "{}", run.describe());
     let file: Value = serde_json::from_str(&std::fs::read_to_string(d.join("k.json")).unwrap())
@@ -97,7 +109,10 @@ fn audit_catches_a_certificate_with_a_slope_below_the_true_one_exit_6() {
     // The broken certificate: slope 0 instead of 0.25. Its bound (computed here) lies below what
     // the slope-0.25 adversary reaches.
     let (_, broken_bound) = theorem_4_1(0.0, 0.05, 1.0, 0.01, 0.05, xe, xwh).unwrap();
-    assert!(broken_bound < worst, "{broken_bound} >= {worst}: not a negative control");
+    assert!(
+        broken_bound < worst,
+        "{broken_bound} >= {worst}: not a negative control"
+    );
     let run = sightline(
         d,
         &["audit", "k.json", "--json", "--certificate-slope", "0"],
@@ -135,7 +150,7 @@ fn audit_catches_a_certificate_with_a_slope_below_the_true_one_exit_6() {
 fn certify_exits_5_when_the_condition_fails() {
     let dir = tempdir();
     let d = dir.path();
-    std::fs::write(d.join("cfg.toml"), robust_config(30, 0.25)).unwrap();
+    std::fs::write(d.join("cfg.toml"), robust_config(200, 0.25)).unwrap();
     let run = sightline(d, &["synth", "cfg.toml", "--save", "k.json"]);
     assert_eq!(run.code, Some(0), "{}", run.describe());
     let file: Value =
@@ -148,8 +163,19 @@ fn certify_exits_5_when_the_condition_fails() {
     assert!(theorem_4_1(s_ok, 0.05, 1.0, 0.01, 0.05, xe, xwh).is_some());
     let flags = |s: f64| -> Vec<String> {
         [
-            "certify", "k.json", "--json", "--slope", &format!("{s:?}"), "--r0", "0.05",
-            "--radius", "1", "--delta-ref", "0.01", "--r-ref", "0.05",
+            "certify",
+            "k.json",
+            "--json",
+            "--slope",
+            &format!("{s:?}"),
+            "--r0",
+            "0.05",
+            "--radius",
+            "1",
+            "--delta-ref",
+            "0.01",
+            "--r-ref",
+            "0.05",
         ]
         .iter()
         .map(|x| x.to_string())
@@ -176,14 +202,17 @@ fn certify_exits_5_when_the_condition_fails() {
 fn iteration_limit_exits_4_and_infeasible_exits_3() {
     let dir = tempdir();
     let d = dir.path();
-    let cfg = format!("{}\n[solver]\nmax_iter = 2\n", robust_config(30, 0.25));
+    let cfg = format!("{}\n[solver]\nmax_iter = 2\n", robust_config(200, 0.25));
     std::fs::write(d.join("cfg.toml"), cfg).unwrap();
     let run = sightline(d, &["synth", "cfg.toml", "--json", "--save", "k.json"]);
     assert_eq!(run.code, Some(4), "{}", run.describe());
-    assert!(!d.join("k.json").exists(), "a controller file without a solution");
+    assert!(
+        !d.join("k.json").exists(),
+        "a controller file without a solution"
+    );
     // A slope no controller can be robust to (S ||Phi_xe|| >= 1 for every response: Phi_xe(1) =
     // B D = 0 strictly proper, but ||Phi_xe|| >= ||Phi_xe(2)||... the LP diagnosis decides).
-    std::fs::write(d.join("inf.toml"), robust_config(30, 100.0)).unwrap();
+    std::fs::write(d.join("inf.toml"), robust_config(50, 100.0)).unwrap();
     let run = sightline(d, &["synth", "inf.toml", "--json"]);
     assert_eq!(run.code, Some(3), "{}", run.describe());
 }
@@ -205,10 +234,13 @@ fn bad_input_exits_2() {
 fn unwritable_output_exits_1() {
     let dir = tempdir();
     let d = dir.path();
-    std::fs::write(d.join("cfg.toml"), robust_config(30, 0.25)).unwrap();
+    std::fs::write(d.join("cfg.toml"), robust_config(200, 0.25)).unwrap();
     std::fs::write(d.join("file"), "a regular file").unwrap();
     let run = sightline(d, &["synth", "cfg.toml", "--save", "file/k.json"]);
     assert_eq!(run.code, Some(1), "{}", run.describe());
-    assert_eq!(std::fs::read_to_string(d.join("file")).unwrap(), "a regular file");
+    assert_eq!(
+        std::fs::read_to_string(d.join("file")).unwrap(),
+        "a regular file"
+    );
     assert_eq!(common::entries(d), vec!["cfg.toml", "file"]);
 }

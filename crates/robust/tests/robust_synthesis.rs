@@ -388,7 +388,10 @@ fn nominal_lqg_is_not_certified_without_a_proven_infinite_horizon_norm() {
         "spectral radius {rho}: not the near-marginal loop this test is about"
     );
     assert!(d.infinite_norms.is_none(), "a proven norm at rho = {rho}");
-    assert!(d.certificate.is_none(), "a certificate without a proven norm");
+    assert!(
+        d.certificate.is_none(),
+        "a certificate without a proven norm"
+    );
     let why = d.diagnosis.clone().unwrap_or_default();
     assert!(why.contains("no proven infinite-horizon norm"), "{why}");
     assert!(why.contains("spectral radius 0.9999"), "{why}");
@@ -434,7 +437,10 @@ fn nominal_lqg_certificate_uses_infinite_horizon_norms() {
             d.diagnosis
         )
     });
-    let cert = d.certificate.as_ref().expect("a certificate from the proven norms");
+    let cert = d
+        .certificate
+        .as_ref()
+        .expect("a certificate from the proven norms");
     assert_eq!(cert.inputs.phi_xe_l1, inf.phi_xe_tracked.upper);
     let long = sightline_lti::closed_loop_responses(&p.system, ctrl, 40 * inf.horizon).unwrap();
     let sel = Mat::from_fn(2, 4, |i, j| if j == 2 * i { 1.0 } else { 0.0 });

@@ -4,7 +4,9 @@
 //! way except for the hashes of the JSON files that carry times (`summary.json` ...), which
 //! differ by construction.
 
-use sightline_sim::dashboard::{reproduce_with, CnnMap, DashboardConfig, DashboardMap, MapKind, VoMap};
+use sightline_sim::dashboard::{
+    reproduce_with, CnnMap, DashboardConfig, DashboardMap, MapKind, VoMap,
+};
 use sightline_sim::RunOptions;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -94,13 +96,21 @@ fn compare_runs<M: DashboardMap>(cfg: &DashboardConfig) {
             let strip = |t: &[u8]| -> Vec<String> {
                 String::from_utf8_lossy(t)
                     .lines()
-                    .filter(|l| !(l.contains(" s ") || l.contains(" s)") || l.contains("seconds") || l.ends_with(" s")))
+                    .filter(|l| {
+                        !(l.contains(" s ")
+                            || l.contains(" s)")
+                            || l.contains("seconds")
+                            || l.ends_with(" s"))
+                    })
                     .map(str::to_string)
                     .collect()
             };
             assert_eq!(strip(x), strip(y), "{name} differs between 1 and 2 threads");
         } else {
-            assert!(x == y, "{name} differs between 1 and 2 threads (byte for byte)");
+            assert!(
+                x == y,
+                "{name} differs between 1 and 2 threads (byte for byte)"
+            );
         }
         compared += 1;
     }

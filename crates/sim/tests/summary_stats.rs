@@ -8,7 +8,13 @@ use sightline_sim::summary::quantile_sorted;
 fn type_7_quantiles_match_hand_values() {
     let s: Vec<f64> = (1..=10).map(f64::from).collect();
     // numpy.percentile(range(1, 11), [0, 25, 50, 75, 100]) = [1, 3.25, 5.5, 7.75, 10].
-    for (q, want) in [(0.0, 1.0), (0.25, 3.25), (0.5, 5.5), (0.75, 7.75), (1.0, 10.0)] {
+    for (q, want) in [
+        (0.0, 1.0),
+        (0.25, 3.25),
+        (0.5, 5.5),
+        (0.75, 7.75),
+        (1.0, 10.0),
+    ] {
         assert!((quantile_sorted(&s, q) - want).abs() < 1e-12, "q = {q}");
     }
     assert_eq!(quantile_sorted(&[4.0], 0.5), 4.0);

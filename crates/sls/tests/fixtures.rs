@@ -236,7 +236,10 @@ fn paper_waypoint_t10_taps_match_reference() {
         }
         res = res.max((a * &xw[t] + b * &uw[t]).amax());
         res = res.max((a * &xe[t] + b * &ue[t]).amax());
-        assert!(res < 1e-7, "{label}: reference taps not achievable ({res:e})");
+        assert!(
+            res < 1e-7,
+            "{label}: reference taps not achievable ({res:e})"
+        );
         if !ft {
             assert_eq!(ue[0].amax(), 0.0, "{label}: strictly proper reference");
         }
