@@ -23,6 +23,11 @@ pub struct Args {
     /// Seed of the randomised search.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Negative control: compute the certificate with this slope instead of the
+    /// specification's, while the adversary keeps the specification's slope. Below the true
+    /// slope the certificate is wrong and the audit must report a violation (exit 6).
+    #[arg(long)]
+    certificate_slope: Option<f64>,
     #[command(flatten)]
     json: JsonArg,
 }
@@ -35,7 +40,10 @@ pub fn run(a: Args) -> Result<i32, CliError> {
         seed: a.seed,
         ..Default::default()
     };
-    let rep = audit::run(&a.controller, spec, &settings)?;
+    let rep = match a.certificate_slope {
+        Some(s) => audit::run_with_certificate_slope(&a.controller, spec, &settings, s)?,
+        None => audit::run(&a.controller, spec, &settings)?,
+    };
     output::emit(a.json.json, &rep, |r| audit::print_human(&a.controller, r));
     Ok(exit::of_verdict(audit::verdict(&rep)))
 }
