@@ -384,7 +384,7 @@ mod tests {
     /// independent implementation of the same law).
     #[test]
     fn tracking_trajectories_match_the_vision_generator_on_the_circle() {
-        let circle = CircleReference::default();
+        let circle = sightline_vision::CircleReference::default();
         let gain = crate::data::lqr_tracking_gain(0.1, 1.0, 1.0).unwrap();
         let ours = tracking_trajectories(&circle, 0.1, &gain, 120, 0.1, 3, 42).unwrap();
         let cfg = sightline_vision::TrajectoryConfig {

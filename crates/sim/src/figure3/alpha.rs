@@ -201,6 +201,8 @@ pub fn design(
             structure,
             diagnosis: Some(notes.join("; ")),
             seconds: t0.elapsed().as_secs_f64(),
+            form: crate::two_dof::CertificateForm::Waypoint,
+            closeness: None,
         },
         controller,
         response: s.response,
