@@ -610,6 +610,8 @@ fn fir_controller(
     let file = synth::ControllerFile {
         format: "sightline-controller".into(),
         format_version: 1,
+        kind: None,
+        feedforward: None,
         conventions: synth::CONVENTIONS.into(),
         system: cfg.system.clone(),
         response: resp,
@@ -1224,6 +1226,7 @@ fn open_recording(
 /// uint8 RGB and the `(H, W)` float32 depth along the optical axis (metres, `inf` for sky).
 #[pyfunction]
 #[pyo3(signature = (x, y, yaw_degrees, width=800, height=600, scene_seed=0))]
+#[allow(clippy::type_complexity)] // pyo3's return of two arrays, written once
 fn render<'py>(
     py: Python<'py>,
     x: f64,

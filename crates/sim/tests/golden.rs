@@ -128,9 +128,17 @@ fn authors_setting_leave_shares() {
     for k in [ControllerKind::NominalL1, ControllerKind::NominalLqg] {
         assert_eq!(by(k).left_view_share, Some(1.0), "{k:?} leaves the frame");
     }
-    for k in [ControllerKind::RobustL1, ControllerKind::RobustLqg] {
-        let c = by(k);
-        let med = c.worst_tracking_median.unwrap();
-        assert!((0.375..=0.515).contains(&med), "{k:?} median {med}");
+    // crates/sim/RESULTS.md, the authors' setting: worst tracking median 0.556 (robust L1,
+    // fixed bound 1.43) and 0.560 (robust LQG, fixed bound 2.64), printed to three digits.
+    for (k, published) in [
+        (ControllerKind::RobustL1, 0.556),
+        (ControllerKind::RobustLqg, 0.560),
+    ] {
+        pinned(
+            &format!("{k:?} worst tracking median"),
+            by(k).worst_tracking_median.unwrap(),
+            published,
+            0.001,
+        );
     }
 }
