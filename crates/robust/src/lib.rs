@@ -31,7 +31,7 @@
 //!    [`fit`] fits the model from plain data (the radius rule, slopes from measured samples, the
 //!    waypoint task); [`limits`] says how far an infeasible program is from feasibility (the
 //!    largest slope and reference distance it admits).
-//!    [`reference`]: the known-reference and two-degree-of-freedom certificates (`nu(Phi)` in
+//!    [`mod@reference`]: the known-reference and two-degree-of-freedom certificates (`nu(Phi)` in
 //!    place of the waypoint bound), the two-degree-of-freedom program, and the double
 //!    integrator's structural bounds `||[I 0] Phi_xw H|| >= 6`, `||C Phi_xe|| >= 1 + 6/(T-3)`.
 //! 6. **Audit** ([`mod@audit`]): an adversarial search for disturbance and error sequences inside
