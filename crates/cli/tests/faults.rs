@@ -95,31 +95,7 @@ fn serve_stops_on_sigterm_after_finishing_the_replies_in_flight() {
     assert_eq!(status.code(), Some(0), "exit status {status:?}");
 }
 
-const BASE: &str = r#"
-[camera]
-width = 16
-height = 16
-sigma = 0.6
-[reference]
-period = 60
-[training]
-trajectories = 2
-validation_trajectories = 1
-holdout_trajectories = 1
-steps = 60
-lambdas = [1e-3]
-[error_model]
-radius_candidates = [0.3]
-grid_points_per_axis = 4
-max_slope_points = 20
-test_points = 0
-[synthesis]
-horizon = 15
-[synthesis.fixed_bound]
-[rollouts]
-count = 4
-steps = 40
-"#;
+const BASE: &str = include_str!("../../sim/tests/fixtures/small-synthetic.toml");
 
 /// Every output file except the manifest (which records times).
 fn outputs(dir: &Path) -> Vec<(String, Vec<u8>)> {

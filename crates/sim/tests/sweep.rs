@@ -6,31 +6,7 @@ use sightline_sim::SyntheticConfig;
 
 /// A small, fast experiment: 16 x 16 images, short horizon, few rollouts, fixed-bound designs.
 fn small_base() -> SyntheticConfig {
-    let text = r#"
-        [camera]
-        width = 16
-        height = 16
-        sigma = 0.6
-        [reference]
-        period = 60
-        [training]
-        trajectories = 2
-        validation_trajectories = 1
-        holdout_trajectories = 1
-        steps = 60
-        lambdas = [1e-3]
-        [error_model]
-        radius_candidates = [0.3]
-        grid_points_per_axis = 4
-        max_slope_points = 20
-        test_points = 0
-        [synthesis]
-        horizon = 15
-        [synthesis.fixed_bound]
-        [rollouts]
-        count = 4
-        steps = 40
-    "#;
+    let text = include_str!("fixtures/small-synthetic.toml");
     SyntheticConfig::from_toml_str(text).unwrap()
 }
 
