@@ -244,3 +244,137 @@ fn unwritable_output_exits_1() {
     );
     assert_eq!(common::entries(d), vec!["cfg.toml", "file"]);
 }
+
+/// A synthetic experiment of a few seconds in a debug build (small training set, short
+/// horizon, few rollouts), every design data-derived.
+const SMALL_SYNTHETIC: &str = "\
+[training]
+trajectories = 2
+validation_trajectories = 1
+holdout_trajectories = 1
+lambdas = [1e-3]
+[error_model]
+radius_candidates = [0.3]
+max_slope_points = 100
+test_points = 0
+[synthesis]
+horizon = 30
+[rollouts]
+count = 4
+steps = 100
+";
+
+/// Exit 1 from the rollouts' certificate check: with `[error_model] assumed_slope = 0` (a slope
+/// below the map's true one) the robust designs are certified with `gamma = R0 + 0 B = R0`
+/// (Theorem 4.1, checked here against the reported `R0`), which the rollouts' perception errors
+/// exceed: the run reports the violations and exits 1. The same config with the estimated slope
+/// exits 0 with none.
+#[test]
+fn rollouts_above_a_falsely_certified_gamma_exit_1() {
+    let dir = tempdir();
+    let d = dir.path();
+    std::fs::write(d.join("honest.toml"), SMALL_SYNTHETIC).unwrap();
+    let false_cfg =
+        SMALL_SYNTHETIC.replace("[error_model]\n", "[error_model]\nassumed_slope = 0.0\n");
+    std::fs::write(d.join("false.toml"), false_cfg).unwrap();
+    let run = sightline(
+        d,
+        &[
+            "reproduce",
+            "synthetic",
+            "--config",
+            "honest.toml",
+            "--out",
+            "honest",
+        ],
+    );
+    assert_eq!(run.code, Some(0), "{}", run.describe());
+    let honest: Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("honest/results.json")).unwrap())
+            .unwrap();
+    assert_eq!(honest["certificate_violations"], 0);
+    let s_hat = honest["error_model"]["model"]["slope"].as_f64().unwrap();
+    assert!(s_hat > 0.0);
+
+    let run = sightline(
+        d,
+        &[
+            "reproduce",
+            "synthetic",
+            "--config",
+            "false.toml",
+            "--out",
+            "false",
+        ],
+    );
+    assert_eq!(run.code, Some(1), "{}", run.describe());
+    assert!(
+        run.stdout
+            .contains("certificate violations (a rollout above its certified gamma): "),
+        "{}",
+        run.describe()
+    );
+    let r: Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("false/results.json")).unwrap())
+            .unwrap();
+    let model = &r["error_model"]["model"];
+    assert_eq!(model["slope"].as_f64(), Some(0.0));
+    let r0 = model["r0"].as_f64().unwrap();
+    // The estimate is still computed, and is the honest run's.
+    assert_eq!(
+        r["error_model"]["slope_estimated"],
+        honest["error_model"]["slope_estimated"]
+    );
+    let mut violations = 0;
+    let mut certified = 0;
+    for c in r["controllers"].as_array().unwrap() {
+        if c["certified"] != true {
+            continue;
+        }
+        certified += 1;
+        let gamma = c["certified_gamma"].as_f64().unwrap();
+        assert!(
+            (gamma - r0).abs() <= 1e-12 * r0,
+            "{}: gamma {gamma} vs R0 {r0}",
+            c["label"]
+        );
+        let check = &c["certificate_check"];
+        let worst = c["max_perception_error"].as_f64().unwrap();
+        assert!(worst > gamma, "{}: {worst} <= {gamma}", c["label"]);
+        assert!(check["gamma_violations"].as_u64().unwrap() > 0, "{check}");
+        violations += check["gamma_violations"].as_u64().unwrap()
+            + check["safe_set_violations"].as_u64().unwrap()
+            + check["radius_violations"].as_u64().unwrap();
+    }
+    assert!(
+        certified >= 2,
+        "both robust designs are (falsely) certified"
+    );
+    assert_eq!(r["certificate_violations"].as_u64(), Some(violations));
+    // Bad values of the field are bad input (exit 2), nothing written.
+    for bad in ["-1.0", "nan", "inf"] {
+        let cfg = SMALL_SYNTHETIC.replace(
+            "[error_model]\n",
+            &format!("[error_model]\nassumed_slope = {bad}\n"),
+        );
+        std::fs::write(d.join("bad.toml"), cfg).unwrap();
+        let run = sightline(
+            d,
+            &[
+                "reproduce",
+                "synthetic",
+                "--config",
+                "bad.toml",
+                "--out",
+                "bad",
+            ],
+        );
+        assert_eq!(run.code, Some(2), "{bad}: {}", run.describe());
+        assert!(
+            run.stderr.contains("error_model.assumed_slope"),
+            "{}",
+            run.describe()
+        );
+        assert!(!d.join("bad").exists());
+    }
+}

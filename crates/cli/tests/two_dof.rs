@@ -409,8 +409,7 @@ fn max_diff(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
 /// `reduce` at full order (`--tolerance 1e-9`: `||K - K_r||_Hinf <= 1e-9`) keeps the plan and
 /// the file's version, and the reduced two-degree-of-freedom loop reproduces the full one (both
 /// simulated here from the stored matrices and plans); the certificate is the one of the same
-/// feedback without a plan. The `.npz` beside it, read by numpy, applies the plan as the
-/// Rust loop does.
+/// feedback without a plan.
 #[test]
 fn reduce_at_full_order_keeps_the_plan_and_the_closed_loop() {
     let dir = tempdir();
@@ -485,15 +484,14 @@ fn reduce_at_full_order_keeps_the_plan_and_the_closed_loop() {
         diff < 1e-6,
         "reduced and full two-degree-of-freedom loops differ by {diff:e}"
     );
-
-    numpy_applies_the_plan(&d.join("red.npz"), &sr, &x_off);
 }
 
-/// numpy reads the `.npz` and runs the loop of [`run_loop`] with the realisation and the plan
-/// arrays (its own implementation of `u = u_ff(i) + C xi + D (y - q(i))`, `i = k mod P`); its
-/// states equal the Rust run's. Skipped with a warning without numpy, a failure when
-/// `SIGHTLINE_REQUIRE_NUMPY` is set (as in CI).
-fn numpy_applies_the_plan(npz: &Path, rust_states: &[Vec<f64>], x_off: &[f64]) {
+/// The `.npz` that `reduce` writes beside the reduced two-degree-of-freedom file, read by
+/// numpy, applies the plan as the Rust loop does ([`numpy_applies_the_plan`]). Optional: it
+/// needs python3 with numpy, which `.ci/run` installs (it sets `SIGHTLINE_REQUIRE_NUMPY=1`, so
+/// there a missing numpy is a failure); elsewhere it warns on stderr that it did not run.
+#[test]
+fn optional_numpy_applies_the_reduced_two_dof_plan() {
     let probe = Command::new("python3")
         .args(["-c", "import numpy"])
         .output();
@@ -502,9 +500,39 @@ fn numpy_applies_the_plan(npz: &Path, rust_states: &[Vec<f64>], x_off: &[f64]) {
             std::env::var_os("SIGHTLINE_REQUIRE_NUMPY").is_none(),
             "SIGHTLINE_REQUIRE_NUMPY is set but python3 cannot import numpy"
         );
-        eprintln!("WARNING: python3 with numpy not available; the numpy check of the feedforward arrays did NOT run (set SIGHTLINE_REQUIRE_NUMPY=1 to make this a failure)");
+        eprintln!("WARNING: python3 with numpy not available; optional_numpy_applies_the_reduced_two_dof_plan did NOT run (set SIGHTLINE_REQUIRE_NUMPY=1 to make this a failure)");
         return;
     }
+    let dir = tempdir();
+    let d = dir.path();
+    let (_, file) = two_dof_files(d);
+    let mut with = vec![
+        "reduce",
+        "ctl2.json",
+        "--tolerance",
+        "1e-9",
+        "--out",
+        "red.json",
+    ];
+    with.extend_from_slice(&SPEC);
+    let run = sightline(d, &with);
+    assert!(d.join("red.npz").is_file(), "{}", run.describe());
+    let red = read(&d.join("red.json"));
+    let mut reduced = TwoDofController::new(stored_plan(&red), feedback(&red)).unwrap();
+    let (_, _, x0) = circle_plan();
+    let x_off: Vec<f64> = x0
+        .iter()
+        .zip([0.05, 0.0, -0.05, 0.0])
+        .map(|(a, b)| a + b)
+        .collect();
+    let (sr, _) = run_loop(&file, &mut reduced, &x_off, 3 * PERIOD, 0.01);
+    numpy_applies_the_plan(&d.join("red.npz"), &sr, &x_off);
+}
+
+/// numpy reads the `.npz` and runs the loop of [`run_loop`] with the realisation and the plan
+/// arrays (its own implementation of `u = u_ff(i) + C xi + D (y - q(i))`, `i = k mod P`); its
+/// states equal the Rust run's. Needs python3 with numpy (the caller checks).
+fn numpy_applies_the_plan(npz: &Path, rust_states: &[Vec<f64>], x_off: &[f64]) {
     let script = r#"
 import json, sys
 import numpy as np

@@ -354,6 +354,13 @@ pub struct ErrorModelSettings {
     /// `tau` of Prop. 3.2 (the true maximal slope around each training point is attained at
     /// distance at least `tau`), `0 < tau <= r` \[omitted: `r/2`\]. Used only with `lipschitz`.
     pub lipschitz_tau: Option<f64>,
+    /// The slope the model uses, given instead of estimated [omitted: the estimate `S_hat`, or
+    /// Prop. 3.2's bound under `lipschitz`]. The estimate is still computed and reported. A
+    /// **negative control** for the rollouts' certificate check: a value below the map's true
+    /// slope (0, say) yields certificates that are false, and the rollouts that break them are
+    /// counted as certificate violations (the run exits 1). Not together with `lipschitz`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub assumed_slope: Option<f64>,
     /// A floor for `R0` (world units) \[omitted\]. Theorem 4.1 (through Lemma 3.1) uses the slope bound only as
     /// `||e(x)|| <= ||e_d|| + S ||x - x_d|| <= R0 + S ||x - x_d||` on the balls, so with a floor
     /// the model takes `R0 = max(max_d ||e_d||_inf, r0_floor)` and the slope of the error
@@ -385,6 +392,7 @@ impl Default for ErrorModelSettings {
             max_slope_points: None,
             lipschitz: None,
             lipschitz_tau: None,
+            assumed_slope: None,
             r0_floor: None,
             test_points: 2000,
             profile_bin_width: 0.02,
@@ -889,6 +897,16 @@ impl SyntheticConfig {
                     "error_model.lipschitz_tau",
                     tau,
                     "only together with error_model.lipschitz (Prop. 3.2 needs both)",
+                ));
+            }
+        }
+        if let Some(a) = e.assumed_slope {
+            nonneg("error_model.assumed_slope", a)?;
+            if e.lipschitz.is_some() {
+                return Err(invalid(
+                    "error_model.assumed_slope",
+                    a,
+                    "omitted when error_model.lipschitz is given (one slope rule)",
                 ));
             }
         }

@@ -456,8 +456,12 @@ pub fn build_error_model(
             other => Ok(other?),
         }
     };
-    // The slope the model uses at radius r: S_hat, or Prop. 3.2's bound under `lipschitz`.
+    // The slope the model uses at radius r: S_hat, Prop. 3.2's bound under `lipschitz`, or the
+    // `assumed_slope` of a negative control.
     let slope_used = |s: &SlopeEstimate, r: f64| -> Result<f64, SimError> {
+        if let Some(a) = em.assumed_slope {
+            return Ok(a);
+        }
         let Some(l) = em.lipschitz else {
             return Ok(s.max);
         };

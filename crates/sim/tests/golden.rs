@@ -142,3 +142,27 @@ fn authors_setting_leave_shares() {
         );
     }
 }
+
+/// The dashboard's oracle map at its defaults (README "The estimated error model checked
+/// against its own profile points"): **3 of 1,002** hold-out and test points within `r` exceed
+/// `R0 + S_hat d`, with `S_hat = 0.060` at `r = 0.75` below the construction's `S = 0.1` and
+/// `R0 = 0.0040 <= A = 0.005`. The error model does not depend on the rollouts, so one short
+/// rollout per controller keeps the run short; everything before the rollouts is the default.
+#[test]
+fn dashboard_oracle_default_profile_check() {
+    use sightline_sim::dashboard::{reproduce_with, DashboardConfig, MapKind, OracleMap};
+    let mut cfg = DashboardConfig::for_map(MapKind::Oracle);
+    cfg.rollouts.count = 1;
+    cfg.output.contact_sheet_frames = 0;
+    let dir = tempfile::tempdir().unwrap();
+    let s = reproduce_with::<OracleMap>(&cfg, &dir.path().join("out"), &quiet())
+        .expect("the oracle run completes");
+    let em = &s.error_model;
+    assert_eq!(em.model.radius, 0.75, "radius rule");
+    pinned("oracle R0", em.model.r0, 0.0040, 1e-4);
+    pinned("oracle S_hat", em.model.slope, 0.060, 1e-3);
+    assert!(em.model.r0 <= cfg.map.oracle.amplitude);
+    assert!(em.model.slope <= cfg.map.oracle.slope);
+    assert_eq!(em.profile_points_within_radius, 1002);
+    assert_eq!(em.profile_points_above_bound, 3);
+}
