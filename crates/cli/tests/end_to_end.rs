@@ -481,9 +481,14 @@ fn tree(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
 }
 
 /// The time fields of the JSON outputs: wall times (`times`, the stage times of
-/// `results.json`; `seconds`, `*_seconds`) and the start time.
+/// `results.json`; `seconds`, `*_seconds`; the VO map's `database_build_s`,
+/// `database_render_s`, `*_s`) and the start time.
 fn is_time_key(k: &str) -> bool {
-    k == "times" || k == "seconds" || k.ends_with("_seconds") || k == "started_utc"
+    k == "times"
+        || k == "seconds"
+        || k.ends_with("_seconds")
+        || k.ends_with("_s")
+        || k == "started_utc"
 }
 
 fn strip_times(v: &mut Value) {

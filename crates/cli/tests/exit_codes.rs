@@ -245,8 +245,9 @@ fn unwritable_output_exits_1() {
     assert_eq!(common::entries(d), vec!["cfg.toml", "file"]);
 }
 
-/// A synthetic experiment of a few seconds in a debug build (small training set, short
-/// horizon, few rollouts), every design data-derived.
+/// A synthetic experiment of a few seconds (two training trajectories, radius 0.5, four short
+/// rollouts per controller), every design data-derived. With the estimated slope no robust
+/// design exists here (measured: nothing is certified); with slope 0 three designs are.
 const SMALL_SYNTHETIC: &str = "\
 [training]
 trajectories = 2
@@ -254,11 +255,9 @@ validation_trajectories = 1
 holdout_trajectories = 1
 lambdas = [1e-3]
 [error_model]
-radius_candidates = [0.3]
+radius_candidates = [0.5]
 max_slope_points = 100
 test_points = 0
-[synthesis]
-horizon = 30
 [rollouts]
 count = 4
 steps = 100
