@@ -55,6 +55,7 @@ __all__ = [
     "Controller",
     "Design",
     "ErrorModel",
+    "Failure",
     "Infeasible",
     "NotCertified",
     "NotSolved",
@@ -1038,20 +1039,45 @@ def sweep_merge(dirs: Sequence[PathLike], out: PathLike, force: bool = False) ->
 # ---- perception maps and recorded frames -----------------------------------------------------
 
 
+@dataclass(frozen=True)
+class Failure:
+    """A frame the visual-odometry map could not localise (a perception failure, not an error:
+    the closed loop's ``rollouts.failure_policy`` applies to it).
+
+    Attributes
+    ----------
+    kind : {"too_few_matches", "too_few_inliers", "degenerate", "no_measurement"}
+        The key under which ``results.json`` counts failures.
+    message : str
+        What failed, with the counts (``"localisation failed: too few inliers (9 < 12)"``).
+    """
+
+    kind: str
+    message: str
+
+    def __bool__(self) -> bool:
+        return False
+
+
 class PerceptionMap:
     """A run's perception map, applied to numpy images: the convolutional-feature map
-    (``cnn_map.json``, ``reproduce dashboard --map cnn``) or the ridge pixel map
+    (``cnn_map.json``, ``reproduce dashboard --map cnn``), the visual-odometry database
+    (``vo_map.json``, ``reproduce dashboard --map vo``) or the ridge pixel map
     (``perception_map.json``, ``reproduce synthetic`` with ``output.save_map``).
 
     Attributes
     ----------
-    kind : {"cnn", "linear"}
+    kind : {"cnn", "vo", "linear"}
     image_shape : tuple of int or None
-        ``(H, W)`` of the greyscale image the convolutional map takes (``None``: the pixel map
-        takes ``input_len`` pixels in any shape).
+        ``(H, W)`` of the image the convolutional map (greyscale) or the visual-odometry map
+        (RGB) takes (``None``: the pixel map takes ``input_len`` pixels in any shape).
     input_len : int
     output_dim : int
-        The convolutional map of the dashboard predicts ``[p1, p2, cos(heading), sin(heading)]``.
+        The convolutional map of the dashboard predicts ``[p1, p2, cos(heading), sin(heading)]``,
+        the visual-odometry map ``[p1, p2]``.
+    metres_per_unit : float or None
+        The visual-odometry map's scale: its positions are in state units (metres divided by
+        this), as the controller reads them.
     """
 
     def __init__(self, core: "_sightline.PerceptionMap", path: Path) -> None:
@@ -1061,35 +1087,46 @@ class PerceptionMap:
         self.image_shape = core.image_shape
         self.input_len = core.input_len
         self.output_dim = core.output_dim
+        self.metres_per_unit = core.metres_per_unit
 
     def __repr__(self) -> str:
         return f"PerceptionMap(kind={self.kind!r}, path={str(self.path)!r})"
 
-    def predict(self, image: Any) -> np.ndarray:
+    def predict(self, image: Any) -> Union[np.ndarray, Failure]:
         """The map's output for one image.
 
         Parameters
         ----------
         image : numpy.ndarray
-            float64 pixel values (0-255 for the convolutional map: greyscale as Sightline's
-            renderer computes it), ``input_len`` of them (``image_shape`` for the
+            For the visual-odometry map: an ``(H, W, 3)`` uint8 RGB frame of ``image_shape``
+            (as :func:`render` and :meth:`Recording.frame` return, or a CARLA camera's image).
+            Otherwise float64 pixel values (0-255 for the convolutional map: greyscale as
+            Sightline's renderer computes it), ``input_len`` of them (``image_shape`` for the
             convolutional map), C order, finite.
 
         Returns
         -------
-        numpy.ndarray, shape (output_dim,)
+        numpy.ndarray, shape (output_dim,), or Failure
+            The visual-odometry map returns a :class:`Failure` for a frame it cannot localise
+            (too few matches or inliers, degenerate geometry, a perceptual alias); the other
+            maps always return an array.
 
         Raises
         ------
         BadInput
             An image of the wrong size, dtype or layout, or with a non-finite pixel.
         """
+        if self.kind == "vo":
+            position, failure = self._core.localise(image)
+            if failure is not None:
+                return Failure(*failure)
+            return np.array(position, dtype=np.float64)
         return self._core.predict(_array("image", image))
 
 
 def load_map(path: PathLike) -> PerceptionMap:
-    """Load the perception map of a run directory (``cnn_map.json``, else
-    ``perception_map.json``) or a map file.
+    """Load the perception map of a run directory (``cnn_map.json``, ``vo_map.json`` or
+    ``perception_map.json``, the first present) or a map file.
 
     Raises
     ------
@@ -1098,12 +1135,14 @@ def load_map(path: PathLike) -> PerceptionMap:
     """
     p = Path(path)
     if p.is_dir():
-        for name in ("cnn_map.json", "perception_map.json"):
+        for name in ("cnn_map.json", "vo_map.json", "perception_map.json"):
             if (p / name).exists():
                 p = p / name
                 break
         else:
-            raise _bad(f"path: {path} holds neither cnn_map.json nor perception_map.json")
+            raise _bad(
+                f"path: {path} holds none of cnn_map.json, vo_map.json, perception_map.json"
+            )
     return PerceptionMap(_sightline.PerceptionMap.load(os.fspath(p)), p)
 
 

@@ -89,9 +89,14 @@ def carla_rgb(raw: bytes, width: int, height: int) -> np.ndarray:
 
 
 def map_input(map_, rgb: np.ndarray) -> np.ndarray:
-    """The frame as the map takes it: greyscale, as float64 pixel values 0-255."""
-    g = grey(rgb).astype(np.float64)
+    """The frame as the map takes it: the RGB frame itself for the visual-odometry map,
+    otherwise greyscale, as float64 pixel values 0-255."""
     shape = map_.image_shape
+    if getattr(map_, "kind", None) == "vo":
+        if shape is not None and rgb.shape[:2] != tuple(shape):
+            raise ValueError(f"frame is {rgb.shape[1]} x {rgb.shape[0]}; the map works at {shape[1]} x {shape[0]}")
+        return np.ascontiguousarray(rgb, dtype=np.uint8)
+    g = grey(rgb).astype(np.float64)
     if shape is not None and g.shape != tuple(shape):
         raise ValueError(f"frame is {g.shape[1]} x {g.shape[0]}; the map works at {shape[1]} x {shape[0]}")
     return np.ascontiguousarray(g)
@@ -188,7 +193,7 @@ def drive(args: argparse.Namespace) -> Loop:  # pragma: no cover - needs a CARLA
 
     m = sightline.load_map(args.map)
     if m.image_shape is None:
-        raise ValueError("--map: give a map of images with a known shape (cnn_map.json)")
+        raise ValueError("--map: give a map of images with a known shape (cnn_map.json, vo_map.json)")
     height, width = m.image_shape
     host, port = args.controller.rsplit(":", 1)
     client = ServeClient(host, int(port))
@@ -226,7 +231,8 @@ def drive(args: argparse.Namespace) -> Loop:  # pragma: no cover - needs a CARLA
                 image = images.get(timeout=args.timeout)
             rgb = carla_rgb(bytes(image.raw_data), image.width, image.height)
             try:
-                y = m.predict(map_input(m, rgb))[:2]
+                p = m.predict(map_input(m, rgb))
+                y = None if isinstance(p, sightline.Failure) else p[:2]
             except sightline.BadInput:
                 y = None
             pose = loop.step(y)
@@ -242,7 +248,7 @@ def drive(args: argparse.Namespace) -> Loop:  # pragma: no cover - needs a CARLA
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--map", required=True, help="cnn_map.json of a run directory")
+    p.add_argument("--map", required=True, help="cnn_map.json or vo_map.json of a run directory (or the directory)")
     p.add_argument("--controller", default="127.0.0.1:7878", help="sightline serve's HOST:PORT")
     p.add_argument("--host", default="127.0.0.1", help="the CARLA server")
     p.add_argument("--port", type=int, default=2000)

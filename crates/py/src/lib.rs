@@ -566,61 +566,62 @@ fn map_config_err(py: Python<'_>, e: CliError) -> PyErr {
     lib_err(py, e)
 }
 
-fn config_controller(py: Python<'_>, cfg: &Config) -> PyResult<Controller> {
-    if cfg.robust.is_some() {
-        let (s, rep) = py.detach(|| robust::run(cfg)).map_err(|e| lib_err(py, e))?;
-        let report = serde_json::to_value(&rep).unwrap_or_default();
-        match s.response {
-            Some(resp) if s.status == SynthesisStatus::Optimal => {
-                Ok(fir_controller(py, cfg, resp, report))
-            }
-            _ => Err(status_err(
-                py,
-                s.status,
-                s.diagnosis.as_deref(),
-                report.to_string(),
-            )),
-        }
-    } else {
-        let (s, rep) = py
-            .detach(|| synth::run_nominal(cfg))
-            .map_err(|e| lib_err(py, e))?;
-        let report = serde_json::to_value(&rep).unwrap_or_default();
-        match s.response {
-            Some(resp) if s.status == SynthesisStatus::Optimal => {
-                Ok(fir_controller(py, cfg, resp, report))
-            }
-            _ => Err(status_err(
-                py,
-                s.status,
-                s.diagnosis.as_deref(),
-                report.to_string(),
-            )),
-        }
-    }
+/// What a synthesis call computes once its arguments are read, with no Python object involved.
+enum Outcome {
+    /// An optimal response: the controller file (response, realisation, report) and the report.
+    Solved(Box<synth::ControllerFile>, serde_json::Value),
+    /// Any other status, with the diagnosis and the report.
+    Failed(SynthesisStatus, Option<String>, serde_json::Value),
 }
 
-fn fir_controller(
-    py: Python<'_>,
-    cfg: &Config,
-    resp: FirResponse,
-    report: serde_json::Value,
-) -> Controller {
-    let state_space = py.detach(|| sightline_sls::realize::realize(&resp));
-    let file = synth::ControllerFile {
-        format: "sightline-controller".into(),
-        format_version: 1,
-        kind: None,
-        feedforward: None,
-        conventions: synth::CONVENTIONS.into(),
-        system: cfg.system.clone(),
-        response: resp,
-        state_space,
-        synthesis: report.clone(),
+/// The nominal (or, with `[robust]`, the robust) synthesis of `cfg`, and for an optimal response
+/// its state-space realisation and controller file: the library calls behind `synthesize`
+/// (and exactly what the Rust side of the overhead benchmark times).
+fn synthesis_outcome(cfg: &Config) -> Result<Outcome, CliError> {
+    let (status, response, diagnosis, report) = if cfg.robust.is_some() {
+        let (s, rep) = robust::run(cfg)?;
+        let report = serde_json::to_value(&rep).unwrap_or_default();
+        (s.status, s.response, s.diagnosis, report)
+    } else {
+        let (s, rep) = synth::run_nominal(cfg)?;
+        let report = serde_json::to_value(&rep).unwrap_or_default();
+        (s.status, s.response, s.diagnosis, report)
     };
-    Controller {
-        any: AnyController::Fir(Box::new(file)),
-        report: report.to_string(),
+    Ok(match response {
+        Some(resp) if status == SynthesisStatus::Optimal => {
+            let state_space = sightline_sls::realize::realize(&resp);
+            let file = synth::ControllerFile {
+                format: "sightline-controller".into(),
+                format_version: 1,
+                kind: None,
+                feedforward: None,
+                conventions: synth::CONVENTIONS.into(),
+                system: cfg.system.clone(),
+                response: resp,
+                state_space,
+                synthesis: report.clone(),
+            };
+            Outcome::Solved(Box::new(file), report)
+        }
+        _ => Outcome::Failed(status, diagnosis, report),
+    })
+}
+
+fn config_controller(py: Python<'_>, cfg: &Config) -> PyResult<Controller> {
+    match py
+        .detach(|| synthesis_outcome(cfg))
+        .map_err(|e| lib_err(py, e))?
+    {
+        Outcome::Solved(file, report) => Ok(Controller {
+            any: AnyController::Fir(file),
+            report: report.to_string(),
+        }),
+        Outcome::Failed(status, diagnosis, report) => Err(status_err(
+            py,
+            status,
+            diagnosis.as_deref(),
+            report.to_string(),
+        )),
     }
 }
 
@@ -1085,15 +1086,21 @@ struct PerceptionMap {
 enum MapKind {
     Linear(sightline_vision::LinearMap),
     Conv(Box<sightline_convfeat::ConvMap>),
+    Vo(Box<sightline_sim::dashboard::VoMap>),
 }
 
 #[pymethods]
 impl PerceptionMap {
-    /// Read `perception_map.json` or `cnn_map.json` (validated).
+    /// Read `perception_map.json`, `cnn_map.json` or `vo_map.json` (validated).
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<PerceptionMap> {
         let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
-        let kind = if name.starts_with("cnn") {
+        let kind = if name.starts_with("vo") {
+            let m = py
+                .detach(|| sightline_sim::dashboard::VoMap::load_json(&path))
+                .map_err(|e| bad_input(py, "path", e))?;
+            MapKind::Vo(Box::new(m))
+        } else if name.starts_with("cnn") {
             let m = py
                 .detach(|| sightline_convfeat::ConvMap::load_json(&path))
                 .map_err(|e| bad_input(py, "path", e))?;
@@ -1107,12 +1114,13 @@ impl PerceptionMap {
         Ok(PerceptionMap { kind })
     }
 
-    /// `"linear"` or `"cnn"`.
+    /// `"linear"`, `"cnn"` or `"vo"`.
     #[getter]
     fn kind(&self) -> &'static str {
         match self.kind {
             MapKind::Linear(_) => "linear",
             MapKind::Conv(_) => "cnn",
+            MapKind::Vo(_) => "vo",
         }
     }
 
@@ -1122,15 +1130,18 @@ impl PerceptionMap {
         match &self.kind {
             MapKind::Linear(m) => m.input_dim(),
             MapKind::Conv(m) => m.extractor().image_len(),
+            MapKind::Vo(m) => 3 * (m.camera().width * m.camera().height) as usize,
         }
     }
 
-    /// `(H, W)` for the convolutional map, `None` for the pixel map (a flat vector).
+    /// `(H, W)` for the convolutional and the visual-odometry map, `None` for the pixel map
+    /// (a flat vector).
     #[getter]
     fn image_shape(&self) -> Option<(usize, usize)> {
         match &self.kind {
             MapKind::Linear(_) => None,
             MapKind::Conv(m) => Some(m.extractor().image_shape()),
+            MapKind::Vo(m) => Some((m.camera().height as usize, m.camera().width as usize)),
         }
     }
 
@@ -1140,6 +1151,37 @@ impl PerceptionMap {
         match &self.kind {
             MapKind::Linear(m) => m.output_dim(),
             MapKind::Conv(m) => m.output_dim(),
+            MapKind::Vo(_) => 2,
+        }
+    }
+
+    /// Metres per state unit of the visual-odometry map's positions (`None` for the others).
+    #[getter]
+    fn metres_per_unit(&self) -> Option<f64> {
+        match &self.kind {
+            MapKind::Vo(m) => Some(m.metres_per_unit()),
+            _ => None,
+        }
+    }
+
+    /// The visual-odometry map on one `(H, W, 3)` uint8 RGB frame: `(position, None)` with the
+    /// vehicle position in state units, or `(None, (key, message))` for a localisation failure
+    /// (`too_few_matches`, `too_few_inliers`, `degenerate`, `no_measurement`).
+    #[allow(clippy::type_complexity)]
+    fn localise(
+        &self,
+        py: Python<'_>,
+        image: &Bound<'_, PyAny>,
+    ) -> PyResult<(Option<(f64, f64)>, Option<(String, String)>)> {
+        let MapKind::Vo(m) = &self.kind else {
+            return Err(bad_input(py, "map", "localise needs a visual-odometry map (vo_map.json)"));
+        };
+        let (h, w) = (m.camera().height as usize, m.camera().width as usize);
+        let rgb = rgb_pixels(py, image, h, w)?;
+        let r = py.detach(|| m.localise_rgb(w as u32, h as u32, &rgb));
+        match r.map_err(|e| bad_input(py, "image", e))? {
+            sightline_sim::Measurement::Estimate(p) => Ok((Some((p[0], p[1])), None)),
+            sightline_sim::Measurement::Failed(f) => Ok((None, Some((f.key().to_string(), f.to_string())))),
         }
     }
 
@@ -1162,11 +1204,42 @@ impl PerceptionMap {
                     let mut ws = m.workspace();
                     m.predict(&z, &mut ws, &mut out).map_err(|e| e.to_string())
                 }
+                MapKind::Vo(_) => Err("the visual-odometry map takes uint8 RGB frames: use localise".into()),
             }
         });
         r.map_err(|e| bad_input(py, "image", e))?;
         Ok(numpy::PyArray1::from_vec(py, out))
     }
+}
+
+/// An `(h, w, 3)` uint8 C-ordered RGB frame's bytes, or `BadInput` naming `image`.
+fn rgb_pixels(py: Python<'_>, image: &Bound<'_, PyAny>, h: usize, w: usize) -> PyResult<Vec<u8>> {
+    let Ok(untyped) = image.cast::<PyUntypedArray>() else {
+        return Err(bad_input(py, "image", "expected a numpy.ndarray of uint8 (H, W, 3) RGB"));
+    };
+    if untyped.shape() != [h, w, 3] {
+        return Err(bad_input(
+            py,
+            "image",
+            format!("has shape {:?}; the map takes ({h}, {w}, 3) RGB frames", untyped.shape()),
+        ));
+    }
+    let Ok(arr) = image.cast::<PyArray3<u8>>() else {
+        return Err(bad_input(
+            py,
+            "image",
+            format!("has dtype {}, expected uint8 (RGB, 0-255)", untyped.dtype()),
+        ));
+    };
+    if !untyped.is_c_contiguous() {
+        return Err(bad_input(
+            py,
+            "image",
+            "is not C-contiguous (a strided view); pass numpy.ascontiguousarray(image)",
+        ));
+    }
+    let ro = arr.readonly();
+    Ok(ro.as_slice().map_err(|e| bad_input(py, "image", e))?.to_vec())
 }
 
 /// An image's pixels (any shape with `len` entries, float64, finite, C order).
@@ -1279,21 +1352,29 @@ fn recording_frame<'py>(
     Ok(PyArray3::from_owned_array(py, a))
 }
 
-/// Seconds of `runs` library calls from Rust (`sightline_front::synth::run_nominal` on the
-/// config at `path`, the same call `synthesize` makes), with no Python in the loop: the
-/// reference of the Python-overhead benchmark (`tools/bench_python.py`).
+/// The Rust reference of the Python-overhead benchmark (`tools/python/bench_overhead.py`):
+/// `runs` timed library calls from Rust, with no Python in the loop, of what `synthesize` does
+/// once its arguments are read: validate the configuration ([`Config::from_raw`], as
+/// `synthesize` builds it from the arrays), the synthesis, the realisation and the controller
+/// file ([`synthesis_outcome`]). The config at `path` is read once, untimed. Returns the seconds
+/// of each call and the objective of the last.
 #[pyfunction]
-fn bench_synth_rust(py: Python<'_>, path: PathBuf, runs: usize) -> PyResult<Vec<f64>> {
-    let cfg = Config::from_path(&path).map_err(|e| lib_err(py, e))?;
+fn bench_synth_rust(py: Python<'_>, path: PathBuf, runs: usize) -> PyResult<(Vec<f64>, f64)> {
+    let raw = Config::from_path(&path).map_err(|e| lib_err(py, e))?.raw;
     py.detach(|| {
-        (0..runs)
-            .map(|_| {
-                let t = std::time::Instant::now();
-                let r = synth::run_nominal(&cfg);
-                let dt = t.elapsed().as_secs_f64();
-                r.map(|_| dt)
-            })
-            .collect::<Result<Vec<f64>, CliError>>()
+        let mut times = Vec::with_capacity(runs);
+        let mut objective = f64::NAN;
+        for _ in 0..runs {
+            let t = std::time::Instant::now();
+            let cfg = Config::from_raw(raw.clone(), "bench")?;
+            let out = synthesis_outcome(&cfg)?;
+            times.push(t.elapsed().as_secs_f64());
+            let Outcome::Solved(_, report) = out else {
+                return Err(CliError::invalid("bench", "the synthesis did not end optimal"));
+            };
+            objective = report["objective"].as_f64().unwrap_or(f64::NAN);
+        }
+        Ok((times, objective))
     })
     .map_err(|e| lib_err(py, e))
 }

@@ -93,10 +93,34 @@ fn vo_pipeline_runs_end_to_end_with_consistent_counts() {
         "summary.json",
         "vo_error_profile.png",
         "error_profile.png",
+        "vo_map.json",
         "manifest.json",
     ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
+
+    // The map read back from `vo_map.json` places a frame rendered at a database pose where the
+    // renderer put it (metres -> state units), within the run's own largest training error.
+    let m = VoMap::load_json(&out.join("vo_map.json")).unwrap();
+    assert_eq!(m.database().frames().len(), 60);
+    let (w, h) = (m.camera().width, m.camera().height);
+    assert_eq!((w, h), (240, 180));
+    let scene =
+        sightline_scene::Scene::generate(cfg.scene_seed, &cfg.scene).expect("the default town");
+    let lp = scene.reference_loop();
+    let mpu = cfg.plant.metres_per_unit;
+    let (x, y) = (lp.centre[0], lp.centre[1] - lp.radius); // phi = 0: the first database pose
+    let frame = sightline_scene::render(&scene, m.camera(), &sightline_scene::Pose::new(x, y, 0.0))
+        .expect("renders");
+    match m.localise_rgb(w, h, &frame.rgb).unwrap() {
+        sightline_sim::Measurement::Estimate(p) => {
+            let err = (p[0] - x / mpu).abs().max((p[1] - y / mpu).abs());
+            assert!(err <= s.data.train_max_abs + 1e-12, "{err} > {}", s.data.train_max_abs);
+        }
+        f => panic!("the first database pose did not localise: {f:?}"),
+    }
+    let e = m.localise_rgb(w + 2, h, &vec![0; 3 * (w as usize + 2) * h as usize]);
+    assert!(e.unwrap_err().to_string().contains("image"));
 }
 
 #[test]

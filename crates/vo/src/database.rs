@@ -392,6 +392,57 @@ impl Database {
         })
     }
 
+    /// Checks a database read from a file (one written from [`Database::build`]'s result):
+    /// the settings and intrinsics, and that every frame's features, points, thumbnail and
+    /// vocabulary index agree in length, so that localisation cannot index out of bounds.
+    pub fn validate(&self) -> Result<(), VoError> {
+        self.settings.validate()?;
+        self.intrinsics.validate()?;
+        if self.frames.is_empty() || self.vocabulary.is_empty() {
+            return Err(VoError::EmptyDatabase);
+        }
+        let words = self.vocabulary.len();
+        let thumb = self.settings.thumbnail[0] * self.settings.thumbnail[1];
+        for f in &self.frames {
+            let n = f.features.len();
+            let offsets_ok = f.word_offsets.len() == words + 1
+                && f.word_offsets.first() == Some(&0)
+                && f.word_offsets.windows(2).all(|w| w[0] <= w[1]);
+            let total = f.word_offsets.last().copied().unwrap_or(0) as usize;
+            let checks = [
+                ("database frame descriptors", n, f.features.descriptors.len()),
+                ("database frame points", n, f.points.len()),
+                ("database frame thumbnail", thumb, f.thumbnail.len()),
+                ("database frame word lists", words, f.words.len()),
+                ("database frame word offsets", words + 1, f.word_offsets.len()),
+                ("database frame indexed features", n, total),
+            ];
+            for (what, expected, got) in checks {
+                if expected != got {
+                    return Err(VoError::DimensionMismatch { what, expected, got });
+                }
+            }
+            let lists_ok = f.words.iter().enumerate().all(|(w, list)| {
+                offsets_ok
+                    && list.len() == (f.word_offsets[w + 1] - f.word_offsets[w]) as usize
+                    && list.iter().all(|&i| (i as usize) < n)
+            });
+            if !offsets_ok || !lists_ok || f.word_columns.iter().any(|c| c.len() != total) {
+                return Err(VoError::DimensionMismatch {
+                    what: "database frame vocabulary index (word offsets, lists, columns)",
+                    expected: total,
+                    got: f.word_columns[0].len(),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Width and height of the images the database was built from (queries must match).
+    pub fn image_size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
     /// The frames.
     pub fn frames(&self) -> &[DatabaseFrame] {
         &self.frames

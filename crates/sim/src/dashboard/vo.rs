@@ -160,9 +160,41 @@ impl VoMap {
         &self.database
     }
 
+    /// The camera the database was built for (queries must have its width and height).
+    pub fn camera(&self) -> &sightline_scene::CameraSpec {
+        &self.spec
+    }
+
+    /// Metres per state unit (the plant's `metres_per_unit`): positions are in state units.
+    pub fn metres_per_unit(&self) -> f64 {
+        self.metres_per_unit
+    }
+
     /// Localises one frame: the vehicle position (state units), or a typed failure.
     pub fn localise(&self, frame: &Frame) -> Result<Measurement, SimError> {
-        let g = GrayImage::from_rgb(frame.width as usize, frame.height as usize, &frame.rgb)?;
+        self.localise_rgb(frame.width, frame.height, &frame.rgb)
+    }
+
+    /// Localises an RGB image (`width * height * 3` bytes, rows top to bottom; the camera's
+    /// size): the vehicle position in state units, or a typed failure. An image of another size
+    /// is an error (bad input), not a failure.
+    pub fn localise_rgb(
+        &self,
+        width: u32,
+        height: u32,
+        rgb: &[u8],
+    ) -> Result<Measurement, SimError> {
+        if (width, height) != (self.spec.width, self.spec.height) {
+            return Err(invalid(
+                "image",
+                format!("{width} x {height}"),
+                format!(
+                    "the {} x {} frames the database was built for",
+                    self.spec.width, self.spec.height
+                ),
+            ));
+        }
+        let g = GrayImage::from_rgb(width as usize, height as usize, rgb)?;
         let seed = image_seed(&g);
         let (features, thumb) = self.database.describe_query(&g)?;
         match self.database.localise_features(&features, &thumb, seed) {
@@ -216,6 +248,108 @@ impl VoMap {
     }
 }
 
+/// `vo_map.json` of a `--map vo` run: the database with what localisation needs besides it.
+#[derive(Serialize)]
+struct VoMapFileRef<'a> {
+    format: &'static str,
+    format_version: u32,
+    camera: &'a sightline_scene::CameraSpec,
+    metres_per_unit: f64,
+    max_offset_from_frame: f64,
+    second_opinion_m: Option<f64>,
+    database: &'a Database,
+}
+
+/// [`VoMapFileRef`] as read back.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct VoMapFile {
+    format: String,
+    format_version: u32,
+    camera: sightline_scene::CameraSpec,
+    metres_per_unit: f64,
+    max_offset_from_frame: f64,
+    second_opinion_m: Option<f64>,
+    database: Database,
+}
+
+/// The `format` of `vo_map.json`.
+pub const VO_MAP_FORMAT: &str = "sightline-vo-map";
+
+impl VoMap {
+    /// Writes the map as JSON (atomically): the file `vo_map.json` of a `--map vo` run, read
+    /// back by [`VoMap::load_json`].
+    pub fn save_json(&self, path: &std::path::Path) -> Result<(), SimError> {
+        let file = VoMapFileRef {
+            format: VO_MAP_FORMAT,
+            format_version: 1,
+            camera: &self.spec,
+            metres_per_unit: self.metres_per_unit,
+            max_offset_from_frame: self.max_offset_from_frame,
+            second_opinion_m: self.second_opinion_m,
+            database: &self.database,
+        };
+        let mut bytes = serde_json::to_vec(&file).map_err(|source| SimError::Json {
+            what: "the visual-odometry map",
+            source,
+        })?;
+        bytes.push(b'\n');
+        Ok(sightline_report::write_atomic(path, &bytes)?)
+    }
+
+    /// Reads a map written by [`VoMap::save_json`], checking its format, camera, scale and
+    /// database ([`Database::validate`]).
+    pub fn load_json(path: &std::path::Path) -> Result<VoMap, SimError> {
+        let bytes = std::fs::read(path).map_err(|source| {
+            SimError::Report(sightline_report::ReportError::Io {
+                op: "read",
+                path: path.to_path_buf(),
+                source,
+            })
+        })?;
+        let f: VoMapFile = serde_json::from_slice(&bytes).map_err(|e| SimError::ConfigParse {
+            message: format!("{}: {e}", path.display()),
+        })?;
+        if f.format != VO_MAP_FORMAT || f.format_version != 1 {
+            return Err(invalid(
+                "format",
+                format!("{} version {}", f.format, f.format_version),
+                format!("{VO_MAP_FORMAT} version 1"),
+            ));
+        }
+        f.camera.validate()?;
+        for (name, v) in [
+            ("metres_per_unit", f.metres_per_unit),
+            ("max_offset_from_frame", f.max_offset_from_frame),
+            ("second_opinion_m", f.second_opinion_m.unwrap_or(1.0)),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid(name, v, "a finite number > 0"));
+            }
+        }
+        f.database.validate()?;
+        let size = (f.camera.width as usize, f.camera.height as usize);
+        if f.database.image_size() != size {
+            return Err(invalid(
+                "camera",
+                format!("{} x {}", size.0, size.1),
+                format!(
+                    "the size of the database's images, {} x {}",
+                    f.database.image_size().0,
+                    f.database.image_size().1
+                ),
+            ));
+        }
+        Ok(VoMap {
+            database: std::sync::Arc::new(f.database),
+            spec: f.camera,
+            metres_per_unit: f.metres_per_unit,
+            max_offset_from_frame: f.max_offset_from_frame,
+            second_opinion_m: f.second_opinion_m,
+        })
+    }
+}
+
 impl PerceptionMap<Frame> for VoMap {
     type Scratch = ();
 
@@ -255,7 +389,7 @@ pub struct ProfileBin {
 }
 
 /// What building the visual-odometry map did (`data.details` of `results.json`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct VoSummary {
     /// The settings.
     pub settings: VoMapSettings,
@@ -289,6 +423,9 @@ pub struct VoSummary {
     /// Every profile frame (written to `vo_profile.csv`, not to `results.json`).
     #[serde(skip)]
     pub samples: Vec<ProfileSample>,
+    /// The map, for [`DashboardMap::write_outputs`] (`vo_map.json`; not in `results.json`).
+    #[serde(skip)]
+    pub map: Option<VoMap>,
 }
 
 fn intrinsics_of(spec: &sightline_scene::CameraSpec) -> Intrinsics {
@@ -400,6 +537,7 @@ impl VoMap {
             failure_distance_m: None,
             bins: Vec::new(),
             samples: Vec::new(),
+            map: Some(map.clone()),
         };
         Ok((map, summary))
     }
@@ -537,7 +675,13 @@ impl DashboardMap for VoMap {
     }
 
     fn write_outputs(details: &mut VoSummary, dir: &OutputDir) -> Result<Vec<PathBuf>, SimError> {
-        write_profile(dir, details)
+        let mut files = write_profile(dir, details)?;
+        if let Some(map) = &details.map {
+            let p = dir.join("vo_map.json");
+            map.save_json(&p)?;
+            files.push(p);
+        }
+        Ok(files)
     }
 }
 
