@@ -388,4 +388,3 @@ pub fn render(
         peak_rss_mb: peak_rss_kb().map(|kb| kb as f64 / 1024.0),
     })
 }
-

@@ -1174,14 +1174,20 @@ impl PerceptionMap {
         image: &Bound<'_, PyAny>,
     ) -> PyResult<(Option<(f64, f64)>, Option<(String, String)>)> {
         let MapKind::Vo(m) = &self.kind else {
-            return Err(bad_input(py, "map", "localise needs a visual-odometry map (vo_map.json)"));
+            return Err(bad_input(
+                py,
+                "map",
+                "localise needs a visual-odometry map (vo_map.json)",
+            ));
         };
         let (h, w) = (m.camera().height as usize, m.camera().width as usize);
         let rgb = rgb_pixels(py, image, h, w)?;
         let r = py.detach(|| m.localise_rgb(w as u32, h as u32, &rgb));
         match r.map_err(|e| bad_input(py, "image", e))? {
             sightline_sim::Measurement::Estimate(p) => Ok((Some((p[0], p[1])), None)),
-            sightline_sim::Measurement::Failed(f) => Ok((None, Some((f.key().to_string(), f.to_string())))),
+            sightline_sim::Measurement::Failed(f) => {
+                Ok((None, Some((f.key().to_string(), f.to_string()))))
+            }
         }
     }
 
@@ -1204,7 +1210,9 @@ impl PerceptionMap {
                     let mut ws = m.workspace();
                     m.predict(&z, &mut ws, &mut out).map_err(|e| e.to_string())
                 }
-                MapKind::Vo(_) => Err("the visual-odometry map takes uint8 RGB frames: use localise".into()),
+                MapKind::Vo(_) => {
+                    Err("the visual-odometry map takes uint8 RGB frames: use localise".into())
+                }
             }
         });
         r.map_err(|e| bad_input(py, "image", e))?;
@@ -1215,13 +1223,20 @@ impl PerceptionMap {
 /// An `(h, w, 3)` uint8 C-ordered RGB frame's bytes, or `BadInput` naming `image`.
 fn rgb_pixels(py: Python<'_>, image: &Bound<'_, PyAny>, h: usize, w: usize) -> PyResult<Vec<u8>> {
     let Ok(untyped) = image.cast::<PyUntypedArray>() else {
-        return Err(bad_input(py, "image", "expected a numpy.ndarray of uint8 (H, W, 3) RGB"));
+        return Err(bad_input(
+            py,
+            "image",
+            "expected a numpy.ndarray of uint8 (H, W, 3) RGB",
+        ));
     };
     if untyped.shape() != [h, w, 3] {
         return Err(bad_input(
             py,
             "image",
-            format!("has shape {:?}; the map takes ({h}, {w}, 3) RGB frames", untyped.shape()),
+            format!(
+                "has shape {:?}; the map takes ({h}, {w}, 3) RGB frames",
+                untyped.shape()
+            ),
         ));
     }
     let Ok(arr) = image.cast::<PyArray3<u8>>() else {
@@ -1239,7 +1254,10 @@ fn rgb_pixels(py: Python<'_>, image: &Bound<'_, PyAny>, h: usize, w: usize) -> P
         ));
     }
     let ro = arr.readonly();
-    Ok(ro.as_slice().map_err(|e| bad_input(py, "image", e))?.to_vec())
+    Ok(ro
+        .as_slice()
+        .map_err(|e| bad_input(py, "image", e))?
+        .to_vec())
 }
 
 /// An image's pixels (any shape with `len` entries, float64, finite, C order).
@@ -1370,7 +1388,10 @@ fn bench_synth_rust(py: Python<'_>, path: PathBuf, runs: usize) -> PyResult<(Vec
             let out = synthesis_outcome(&cfg)?;
             times.push(t.elapsed().as_secs_f64());
             let Outcome::Solved(_, report) = out else {
-                return Err(CliError::invalid("bench", "the synthesis did not end optimal"));
+                return Err(CliError::invalid(
+                    "bench",
+                    "the synthesis did not end optimal",
+                ));
             };
             objective = report["objective"].as_f64().unwrap_or(f64::NAN);
         }

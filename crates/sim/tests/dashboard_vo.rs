@@ -115,7 +115,11 @@ fn vo_pipeline_runs_end_to_end_with_consistent_counts() {
     match m.localise_rgb(w, h, &frame.rgb).unwrap() {
         sightline_sim::Measurement::Estimate(p) => {
             let err = (p[0] - x / mpu).abs().max((p[1] - y / mpu).abs());
-            assert!(err <= s.data.train_max_abs + 1e-12, "{err} > {}", s.data.train_max_abs);
+            assert!(
+                err <= s.data.train_max_abs + 1e-12,
+                "{err} > {}",
+                s.data.train_max_abs
+            );
         }
         f => panic!("the first database pose did not localise: {f:?}"),
     }

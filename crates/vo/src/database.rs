@@ -410,16 +410,28 @@ impl Database {
                 && f.word_offsets.windows(2).all(|w| w[0] <= w[1]);
             let total = f.word_offsets.last().copied().unwrap_or(0) as usize;
             let checks = [
-                ("database frame descriptors", n, f.features.descriptors.len()),
+                (
+                    "database frame descriptors",
+                    n,
+                    f.features.descriptors.len(),
+                ),
                 ("database frame points", n, f.points.len()),
                 ("database frame thumbnail", thumb, f.thumbnail.len()),
                 ("database frame word lists", words, f.words.len()),
-                ("database frame word offsets", words + 1, f.word_offsets.len()),
+                (
+                    "database frame word offsets",
+                    words + 1,
+                    f.word_offsets.len(),
+                ),
                 ("database frame indexed features", n, total),
             ];
             for (what, expected, got) in checks {
                 if expected != got {
-                    return Err(VoError::DimensionMismatch { what, expected, got });
+                    return Err(VoError::DimensionMismatch {
+                        what,
+                        expected,
+                        got,
+                    });
                 }
             }
             let lists_ok = f.words.iter().enumerate().all(|(w, list)| {
