@@ -109,6 +109,7 @@ fn design_reproduces_the_synthetic_pipelines_robust_controller() {
             holdout_errors: &trained.holdout_errors,
             test_points: &[],
             slope_samples: None,
+            failed_positions: &trained.failed_positions,
         },
         &oracle,
         &|| {},

@@ -18,8 +18,7 @@ pub fn default_state_space_steps(norm_horizon: usize) -> usize {
 ///
 /// # Errors
 ///
-/// As [`crate::certify::run`]; also [`CliError::Usage`] when the specification is not the
-/// waypoint task.
+/// As [`crate::certify::run`].
 ///
 /// # Examples
 ///
@@ -37,16 +36,9 @@ pub fn run(
 ) -> Result<AuditReport, CliError> {
     let any = load_any(path)?;
     let (spec, _) = any.spec_or_stored(spec)?;
+    // A given nominal closeness (the known-reference and two-degree-of-freedom files store
+    // their nu so) is audited with w = 0 and offsets up to nu (`sightline_robust::audit`).
     let spec = &spec;
-    if !matches!(
-        spec.closeness,
-        sightline_robust::ClosenessSpec::Waypoint { .. }
-    ) {
-        return Err(CliError::Usage(
-            "audit needs the waypoint task (--delta-ref and --r-ref, or --config with a [robust] table)"
-                .into(),
-        ));
-    }
     match any {
         AnyController::Fir(file) => Ok(audit(&file.system, &file.response, spec, settings)?),
         AnyController::StateSpace(file) => {
@@ -92,15 +84,6 @@ pub fn run_with_certificate_slope(
     }
     let any = load_any(path)?;
     let (spec, _) = any.spec_or_stored(spec)?;
-    if !matches!(
-        spec.closeness,
-        sightline_robust::ClosenessSpec::Waypoint { .. }
-    ) {
-        return Err(CliError::Usage(
-            "audit needs the waypoint task (--delta-ref and --r-ref, or --config with a [robust] table)"
-                .into(),
-        ));
-    }
     let claimed = CertificateSpec {
         slope: certificate_slope,
         ..spec.clone()

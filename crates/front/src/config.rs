@@ -149,6 +149,57 @@ pub struct RobustTable {
     pub tracking_states: Option<Vec<usize>>,
     /// Largest `gamma` the search may consider (default: no limit: found automatically).
     pub gamma_max: Option<f64>,
+    /// The certificate form (default `"waypoint"`, the paper's Proposition 4.3); `"known"`: the
+    /// known reference of `reference_file`; `"two_dof"`: the plan of `reference_file` with
+    /// feedforward (see [`crate::reference`]).
+    #[serde(default, skip_serializing_if = "ReferenceForm::is_waypoint")]
+    pub reference: ReferenceForm,
+    /// The reference (`known`: one column per tracked state) or plan (`two_dof`: one column per
+    /// state) as CSV, relative to the config file's directory.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_file: Option<std::path::PathBuf>,
+    /// The file's rows repeat (default false).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub periodic: bool,
+    /// Rows per period with `periodic = true` (default: the file's length); must divide it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub period: Option<usize>,
+    /// Half-widths of the start box around the first row (one per state; default zeros).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_half_width: Option<Vec<f64>>,
+    /// The plant's start state (`two_dof`): must be the plan's first row.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_state: Option<Vec<f64>>,
+    /// `known`: bound on the per-step reference noise (default 0).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub reference_noise: f64,
+    /// `known`: bound on a constant reference offset (default 0).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub reference_offset: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+/// `[robust] reference`: which certificate form the robust synthesis uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReferenceForm {
+    /// Proposition 4.3 over all waypoint sequences (default).
+    #[default]
+    Waypoint,
+    /// The known reference of `reference_file`.
+    Known,
+    /// A feedforward plan (`reference_file`) plus feedback.
+    TwoDof,
+}
+
+impl ReferenceForm {
+    /// `true` for the default.
+    pub fn is_waypoint(&self) -> bool {
+        *self == ReferenceForm::Waypoint
+    }
 }
 
 /// A validated configuration, ready to build synthesis problems from.

@@ -38,6 +38,7 @@ pub mod fsutil;
 pub mod necessity;
 pub mod presets;
 pub mod reduce;
+pub mod reference;
 pub mod render;
 pub mod robust;
 pub mod spec;

@@ -47,6 +47,19 @@ pub struct RobustReport {
     /// `reduce`, `certify` and `audit` reuse it from a saved file.
     #[serde(default)]
     pub certificate_spec: Option<sightline_robust::CertificateSpec>,
+    /// `[robust] reference`: the certificate form (`waypoint` unless set).
+    #[serde(
+        default,
+        skip_serializing_if = "crate::config::ReferenceForm::is_waypoint"
+    )]
+    pub reference_form: crate::config::ReferenceForm,
+    /// The known-reference or two-degree-of-freedom certificate of the chosen response
+    /// (`certificate` is then the same theorem with `nu` as the nominal closeness).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_certificate: Option<sightline_robust::ReferenceCertificate>,
+    /// The reference or plan file read.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_file: Option<String>,
 }
 
 /// The robust problem of a config (which must have a `[robust]` table).
@@ -105,7 +118,30 @@ pub fn robust_problem(cfg: &Config) -> Result<RobustProblem, CliError> {
 /// ```
 pub fn run(cfg: &Config) -> Result<(RobustSynthesis, RobustReport), CliError> {
     let p = robust_problem(cfg)?;
-    let r = robust_synthesis(&p)?;
+    // The reference file is read and checked before any solve.
+    let data = crate::reference::load(cfg)?;
+    let (mut r, reference_certificate) = match &data {
+        None => (robust_synthesis(&p)?, None),
+        Some(d) if d.form == crate::config::ReferenceForm::TwoDof => {
+            crate::reference::synthesize_two_dof(cfg, &p, d)?
+        }
+        Some(d) => {
+            let r = robust_synthesis(&p)?;
+            let c = match &r.response {
+                Some(resp) => Some(crate::reference::certify_known(cfg, &p, resp, d)?),
+                None => None,
+            };
+            (r, c)
+        }
+    };
+    let mut spec = p.certificate_spec();
+    if let Some(c) = &reference_certificate {
+        // The theorem with the form's nu: what certify, audit and reduce recompute from a file.
+        r.certificate = Some(c.certificate.clone());
+        spec.closeness = sightline_robust::ClosenessSpec::Given {
+            nominal_closeness: c.closeness.nu,
+        };
+    }
     let rep = RobustReport {
         source: cfg.source.clone(),
         status: r.status,
@@ -122,7 +158,14 @@ pub fn run(cfg: &Config) -> Result<(RobustSynthesis, RobustReport), CliError> {
         solve_seconds: r.seconds,
         solves: r.solves,
         diagnosis: r.diagnosis.clone(),
-        certificate_spec: Some(p.certificate_spec()),
+        certificate_spec: Some(spec),
+        reference_form: cfg
+            .robust
+            .as_ref()
+            .map(|rb| rb.reference)
+            .unwrap_or_default(),
+        reference_certificate,
+        reference_file: data.map(|d| d.path),
     };
     Ok((r, rep))
 }

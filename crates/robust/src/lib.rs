@@ -67,10 +67,11 @@ pub use error::RobustError;
 pub use index::{Neighbour, PointIndex};
 pub use norm::Norm;
 pub use reference::{
-    assign_nearest, certify_closeness, certify_response_two_dof, known_reference_closeness,
-    known_reference_nominal, plan_closeness, plan_positions, position_error_gain_lower_bound,
-    two_dof_surrogate, two_dof_synthesis, ClosenessBound, KnownReference, PlanTrajectory,
-    ReferenceCertificate, StartSet, TwoDofSynthesis, WAYPOINT_LAG_LOWER_BOUND,
+    assign_nearest, audit_plan_certificate, certify_closeness, certify_response_two_dof,
+    known_reference_closeness, known_reference_nominal, plan_closeness, plan_positions,
+    position_error_gain_lower_bound, two_dof_surrogate, two_dof_synthesis, ClosenessBound,
+    KnownReference, PlanAuditReport, PlanTrajectory, ReferenceCertificate, StartSet,
+    TwoDofSynthesis, WAYPOINT_LAG_LOWER_BOUND,
 };
 pub use safe_set::{bin_profile, ProfileBin, ProfilePoint, SafeSet};
 pub use slope::{

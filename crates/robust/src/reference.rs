@@ -645,3 +645,186 @@ pub fn certify_response_two_dof(
     let cl = plan_closeness(&base.system, response, tracking, plan, start, assignment)?;
     certify_closeness(&base.model, nr.phi_xe_l1, cl)
 }
+
+/// What an adversarial audit of a two-degree-of-freedom certificate found
+/// ([`audit_plan_certificate`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanAuditReport {
+    /// Sequences simulated (start corners x target steps x tracked rows x signs).
+    pub runs: usize,
+    /// Steps of the longest sequence (`T + L` for a periodic plan).
+    pub steps: usize,
+    /// The certificate's state bound `B`.
+    pub radius_bound: f64,
+    /// The certificate's error bound `gamma`.
+    pub gamma: f64,
+    /// `max_k ||P x_k - x_{d,k}||_inf` over every sequence and step.
+    pub worst_distance: f64,
+    /// `worst_distance / B`.
+    pub worst_over_bound: f64,
+    /// `max_k ||e_k||_inf` over every sequence and step.
+    pub worst_error: f64,
+    /// `worst_error / gamma`.
+    pub worst_error_over_gamma: f64,
+    /// The step and tracked row the worst sequence aimed at.
+    pub worst_target: (usize, usize),
+    /// Whether a sequence left `B_r(x_{d,k})` (the error model's region).
+    pub escaped: bool,
+    /// `worst_distance > B (1 + tol)` or `worst_error > gamma (1 + tol)` or an escape: a
+    /// sequence inside the certificate's assumptions broke its bound (a bug).
+    pub violation: bool,
+}
+
+/// An adversarial audit of the two-degree-of-freedom certificate `cert` of `response`: the
+/// deviation loop `dx_k = Phi_xw(k+1) dx_0 + sum_t Phi_xe(t) e_{k-t}` is simulated from every
+/// corner of the start box, with the plan's own distances `P x_plan(k) - x_{d,k}` (not their
+/// bound), and the perception errors chosen causally at the edge of the error model:
+/// `e_k = (R0 + S ||P x_k - x_{d,k}||) s_k` with a sign vector `s_k` (Lemma 3.1's premise: the
+/// training error `||e_d|| <= R0` of any sign, plus the slope bound). The signs are aimed at a
+/// target step `K` and tracked row `i` (`s_k = sigma sign(row i of P Phi_xe(K - k))`, the
+/// maximiser of the convolution at `K`), for targets spread over the `T + L` steps that cover
+/// every step of a periodic run, the step where `nu` is largest, both signs `sigma` and, for
+/// each, the box corner aligned with `sigma sign(row i of P Phi_xw(K + 1))` plus all other
+/// corners for the worst target. Every sequence is allowed by the theorem's assumptions; when
+/// the certificate holds none may exceed `B` or `gamma`.
+#[allow(clippy::too_many_arguments)]
+pub fn audit_plan_certificate(
+    base: &RobustProblem,
+    response: &FirResponse,
+    plan: &PlanTrajectory,
+    start: &StartSet,
+    assignment: &[Vec<f64>],
+    cert: &ReferenceCertificate,
+    targets: usize,
+    tolerance: f64,
+) -> Result<Option<PlanAuditReport>, RobustError> {
+    let (Some(big_b), Some(gamma)) = (cert.certificate.radius_bound, cert.certificate.gamma) else {
+        return Ok(None);
+    };
+    let sys = &base.system;
+    let n = sys.n();
+    start.validate(n)?;
+    let tracking = base.task.tracking_states.as_deref();
+    let sel = tracking_selection(n, tracking)?;
+    let s = sel.nrows();
+    let pos = plan_positions(sys, response.horizon, tracking, plan)?;
+    check_assignment(assignment, pos.len(), s)?;
+    let steps = pos.len();
+    let horizon = response.horizon;
+    let p_dim = response.phi_xe[0].ncols();
+    let pxe: Vec<Mat> = response.phi_xe.iter().map(|f| &sel * f).collect();
+    let pxw = |t: usize| -> Option<Mat> { response.phi_xw.get(t).map(|f| &sel * f) };
+    let slope = base.model.slope;
+    let r0 = base.model.r0;
+    let radius = base.model.radius;
+    let sign = |v: f64| if v < 0.0 { -1.0 } else { 1.0 };
+
+    // One sequence: start deviation dx0, target (K, row i, sigma).
+    let simulate = |dx0: &[f64], k_target: usize, row: usize, sigma: f64| -> (f64, f64, bool) {
+        let mut errs: Vec<Vec<f64>> = Vec::with_capacity(k_target + 1);
+        let (mut worst_d, mut worst_e, mut escaped) = (0.0_f64, 0.0_f64, false);
+        for k in 0..=k_target {
+            // P dx_k.
+            let mut pdx = match pxw(k + 1) {
+                Some(m) => mat_vec(&m, dx0),
+                None => vec![0.0; s],
+            };
+            for t in 1..=horizon.min(k) {
+                let e = &errs[k - t];
+                for (i, v) in pdx.iter_mut().enumerate() {
+                    *v += (0..p_dim).map(|j| pxe[t][(i, j)] * e[j]).sum::<f64>();
+                }
+            }
+            let d = (0..s)
+                .map(|i| (pos[k][i] - assignment[k][i] + pdx[i]).abs())
+                .fold(0.0, f64::max);
+            worst_d = worst_d.max(d);
+            if d > radius * (1.0 + tolerance) {
+                escaped = true;
+            }
+            let mag = r0 + slope * d;
+            worst_e = worst_e.max(mag);
+            let lag = k_target - k;
+            let e: Vec<f64> = (0..p_dim)
+                .map(|j| {
+                    let w = if (1..=horizon).contains(&lag) {
+                        pxe[lag][(row, j)]
+                    } else {
+                        0.0
+                    };
+                    mag * sigma * sign(w)
+                })
+                .collect();
+            errs.push(e);
+        }
+        (worst_d, worst_e, escaped)
+    };
+    let corner_aligned = |k_target: usize, row: usize, sigma: f64| -> Vec<f64> {
+        let m = pxw(k_target + 1);
+        (0..n)
+            .map(|j| {
+                let w = m.as_ref().map_or(1.0, |m| m[(row, j)]);
+                start.centre[j] + start.half_width[j] * sigma * sign(w)
+            })
+            .collect()
+    };
+    let mut ks: Vec<usize> = (0..targets.max(1))
+        .map(|i| ((i + 1) * steps / targets.max(1)).saturating_sub(1))
+        .collect();
+    ks.push(cert.closeness.worst_step.min(steps - 1));
+    ks.sort_unstable();
+    ks.dedup();
+    let mut report = PlanAuditReport {
+        runs: 0,
+        steps,
+        radius_bound: big_b,
+        gamma,
+        worst_distance: 0.0,
+        worst_over_bound: 0.0,
+        worst_error: 0.0,
+        worst_error_over_gamma: 0.0,
+        worst_target: (0, 0),
+        escaped: false,
+        violation: false,
+    };
+    let mut record = |r: &mut PlanAuditReport, (d, e, esc): (f64, f64, bool), k, i| {
+        r.runs += 1;
+        r.escaped |= esc;
+        if d > r.worst_distance {
+            r.worst_distance = d;
+            r.worst_target = (k, i);
+        }
+        r.worst_error = r.worst_error.max(e);
+    };
+    for &k in &ks {
+        for i in 0..s {
+            for sigma in [1.0, -1.0] {
+                let dx0 = corner_aligned(k, i, sigma);
+                let out = simulate(&dx0, k, i, sigma);
+                record(&mut report, out, k, i);
+            }
+        }
+    }
+    // Every corner of the start box for the worst target.
+    let free: Vec<usize> = (0..n).filter(|&j| start.half_width[j] > 0.0).collect();
+    if free.len() <= 12 {
+        let (k, i) = report.worst_target;
+        for mask in 0..(1u32 << free.len()) {
+            let mut dx0 = start.centre.clone();
+            for (bit, &j) in free.iter().enumerate() {
+                let sg = if mask & (1 << bit) != 0 { 1.0 } else { -1.0 };
+                dx0[j] += sg * start.half_width[j];
+            }
+            for sigma in [1.0, -1.0] {
+                let out = simulate(&dx0, k, i, sigma);
+                record(&mut report, out, k, i);
+            }
+        }
+    }
+    report.worst_over_bound = report.worst_distance / big_b.max(f64::MIN_POSITIVE);
+    report.worst_error_over_gamma = report.worst_error / gamma.max(f64::MIN_POSITIVE);
+    report.violation = report.escaped
+        || report.worst_distance > big_b * (1.0 + tolerance) + tolerance * f64::EPSILON
+        || report.worst_error > gamma * (1.0 + tolerance) + tolerance * f64::EPSILON;
+    Ok(Some(report))
+}

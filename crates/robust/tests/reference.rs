@@ -445,3 +445,94 @@ fn bad_inputs_are_named() {
         .to_string();
     assert!(e.contains("start_set.half_width"), "{e}");
 }
+
+/// The two-degree-of-freedom setup of the box-corner test: a plan along a circle of 60 steps,
+/// training points 1 cm off it, start box of 2 cm in position and 5 cm/s in velocity.
+fn two_dof_setup(
+    slope: f64,
+) -> (
+    RobustProblem,
+    PlanTrajectory,
+    StartSet,
+    Vec<Vec<f64>>,
+    TwoDofSynthesis,
+) {
+    let sys = plant();
+    let len = 60;
+    let c = circle(len, 2.0);
+    let dt = 0.1;
+    let states: Vec<Vec<f64>> = (0..len)
+        .map(|k| {
+            let (a, b) = (&c[k], &c[(k + 1) % len]);
+            vec![a[0], (b[0] - a[0]) / dt, a[1], (b[1] - a[1]) / dt]
+        })
+        .collect();
+    let plan = PlanTrajectory {
+        states,
+        periodic: true,
+    };
+    let base = RobustProblem {
+        system: sys.clone(),
+        q_sqrt: Mat::identity(4, 4),
+        r_sqrt: Mat::identity(2, 2),
+        horizon: 30,
+        feedthrough: false,
+        objective: RobustObjective::L1,
+        model: ErrorModel {
+            slope,
+            r0: 0.01,
+            radius: 0.5,
+        },
+        task: WaypointTask {
+            delta_ref: 0.0,
+            r_ref: 0.0,
+            tracking_states: positions(),
+        },
+        search: SearchSettings::default(),
+        solver: Default::default(),
+    };
+    let training: Vec<Vec<f64>> = c.iter().map(|p| vec![p[0] + 0.01, p[1]]).collect();
+    let pos = plan_positions(&sys, 30, positions().as_deref(), &plan).unwrap();
+    let assignment = assign_nearest(&training, &pos).unwrap();
+    let start = StartSet::new(vec![0.0; 4], vec![0.02, 0.05, 0.02, 0.05]).unwrap();
+    let out = two_dof_synthesis(&base, &plan, &start, &assignment).unwrap();
+    (base, plan, start, assignment, out)
+}
+
+#[test]
+fn the_plan_audit_finds_no_violation_and_reaches_a_good_part_of_the_bound() {
+    let (base, plan, start, assignment, out) = two_dof_setup(0.3);
+    let cert = out.certificate.expect("a response");
+    assert!(cert.certificate.verdict.is_certified());
+    let resp = out.synthesis.response.unwrap();
+    let rep = audit_plan_certificate(&base, &resp, &plan, &start, &assignment, &cert, 40, 1e-9)
+        .unwrap()
+        .expect("certified");
+    assert!(!rep.violation, "{rep:?}");
+    assert!(!rep.escaped);
+    assert_eq!(rep.steps, 30 + 60);
+    // 41 targets x 2 rows x 2 signs, plus 16 corners x 2 signs for the worst target.
+    assert!(rep.runs >= 2 * 2 * 40 + 32, "{}", rep.runs);
+    assert!(rep.worst_over_bound <= 1.0 + 1e-9);
+    assert!(rep.worst_over_bound >= 0.3, "{rep:?}");
+    assert!(rep.worst_error_over_gamma <= 1.0 + 1e-9);
+    // The worst error is R0 + S * (the worst distance): the adversary plays the model's edge.
+    assert!((rep.worst_error - (0.01 + 0.3 * rep.worst_distance)).abs() < 1e-12);
+}
+
+#[test]
+fn the_plan_audit_breaks_a_certificate_computed_with_too_small_a_slope() {
+    // Negative control: the response and its adversary under S = 0.3, the certificate computed
+    // for S = 0 (B = nu + R0 ||P Phi_xe||): the audit must report a violation.
+    let (base, plan, start, assignment, out) = two_dof_setup(0.3);
+    let resp = out.synthesis.response.unwrap();
+    let mut wrong = base.clone();
+    wrong.model.slope = 0.0;
+    let bad = certify_response_two_dof(&wrong, &resp, &plan, &start, &assignment).unwrap();
+    assert!(bad.certificate.verdict.is_certified());
+    let rep = audit_plan_certificate(&base, &resp, &plan, &start, &assignment, &bad, 40, 1e-9)
+        .unwrap()
+        .expect("certified");
+    assert!(rep.violation, "{rep:?}");
+    assert!(rep.worst_over_bound > 1.0, "{rep:?}");
+}

@@ -451,6 +451,15 @@ pub struct SynthesisSettings {
     /// `rollouts.reference_offset = 0` and `rollouts.reference_noise = 0`). See
     /// `crate::two_dof`.
     pub certificate: crate::two_dof::CertificateForm,
+    /// The positions of the two-degree-of-freedom plan \[reference: the reference loop itself\];
+    /// `training`: at every step the training point nearest to the reference point, so that the
+    /// plan passes through the training data (its distance from the data, a term of the
+    /// certificate, is then zero). Only with `certificate = "two_dof"`. See `crate::two_dof`.
+    #[serde(
+        default,
+        skip_serializing_if = "crate::two_dof::PlanSource::is_reference"
+    )]
+    pub plan: crate::two_dof::PlanSource,
     /// Robust designs with the fixed bound `||[I 0] Phi_xe||_L1 <= alpha` of the paper's appendix
     /// [omitted: data-derived]: the nominal designs' objective plus that one constraint
     /// (`crate::figure3::alpha`); the nominal designs and every certificate are unchanged.
@@ -508,6 +517,7 @@ impl Default for SynthesisSettings {
             iterative_refinement: true,
             fixed_bound: None,
             certificate: crate::two_dof::CertificateForm::Waypoint,
+            plan: crate::two_dof::PlanSource::Reference,
             fixed_alpha: None,
         }
     }
@@ -575,6 +585,11 @@ pub struct RolloutSettings {
     /// Norm of the recorded tracking and perception errors: `inf` \[default\] or `euclidean`
     /// (the authors' figures).
     pub tracking_norm: TrackingNorm,
+    /// The designs that are rolled out [omitted: all four]; the others are designed and
+    /// certified but get no rollouts (`rollouts = 0` in the results). Keys: `robust_l1`,
+    /// `robust_lqg`, `nominal_l1`, `nominal_lqg`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub designs: Option<Vec<crate::controllers::ControllerKind>>,
 }
 
 /// Norm of the recorded tracking and perception errors.
@@ -601,6 +616,7 @@ impl Default for RolloutSettings {
             initial_state_std: 0.0,
             initial_state_clip: None,
             tracking_norm: TrackingNorm::Inf,
+            designs: None,
         }
     }
 }
@@ -981,6 +997,7 @@ impl SyntheticConfig {
         )?;
         nonneg("rollouts.reference_offset", ro.reference_offset)?;
         crate::two_dof::check_rollouts(self.synthesis.certificate, ro)?;
+        crate::two_dof::check_plan(self.synthesis.certificate, self.synthesis.plan)?;
         nonneg("rollouts.reference_noise", ro.reference_noise)?;
         nonneg("rollouts.initial_state_std", ro.initial_state_std)?;
         if ro.initial_state_std > 0.0 && ro.initial_position_perturbation > 0.0 {

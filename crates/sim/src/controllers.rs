@@ -80,7 +80,7 @@ pub enum LoopController {
     Fir(Box<FastFirController>),
     /// A state-space controller (nominal LQG).
     StateSpace(StateSpaceController),
-    /// A two-degree-of-freedom controller: `u = u_ff(k) + K(y - r)`
+    /// A two-degree-of-freedom controller: `u = u_ff(k) + K(y - q_k)` (fed `y - r_k`)
     /// ([`crate::two_dof`]); the rollout starts at the plan's start state.
     TwoDof(Box<LoopController>, crate::two_dof::Feedforward),
 }
@@ -93,7 +93,12 @@ impl LoopController {
             LoopController::Fir(c) => c.step(y, u),
             LoopController::StateSpace(c) => c.step(y, u),
             LoopController::TwoDof(c, ff) => {
-                c.step(y, u);
+                let o = ff.plan_offset[ff.k % ff.plan_offset.len()];
+                if o == [0.0, 0.0] {
+                    c.step(y, u);
+                } else {
+                    c.step(&[y[0] - o[0], y[1] - o[1]], u);
+                }
                 let v = ff.u_ff[ff.k % ff.u_ff.len()];
                 u[0] += v[0];
                 u[1] += v[1];
@@ -178,12 +183,33 @@ pub struct DesignRecord {
     /// the certified state bound `B`.
     #[serde(default)]
     pub closeness: Option<sightline_robust::ClosenessBound>,
+    /// The map-failure rule ([`crate::summary::MapFailureCheck`]): a certificate whose state
+    /// bound `B` reaches an observed failure of the map is withdrawn. `None` when not applied
+    /// (no certificate).
+    #[serde(default)]
+    pub map_failures: Option<crate::summary::MapFailureCheck>,
+    /// The adversarial audit of a certified two-degree-of-freedom FIR design
+    /// ([`sightline_robust::audit_plan_certificate`]: start-box corners, errors at the edge of
+    /// the error model aimed at spread target steps). `None` otherwise.
+    #[serde(default)]
+    pub audit: Option<sightline_robust::PlanAuditReport>,
 }
 
 impl DesignRecord {
-    /// The certified `gamma` (Theorem 4.1), if the certificate holds.
+    /// The certified `gamma` (Theorem 4.1), if the certificate holds: the theorem's condition
+    /// holds and no map failure was observed within its state bound.
     pub fn certified_gamma(&self) -> Option<f64> {
+        if self.map_failures.as_ref().is_some_and(|m| !m.holds) {
+            return None;
+        }
         self.certificate.as_ref().and_then(|c| c.gamma)
+    }
+
+    /// The certified state bound `B` (`certificate.radius_bound`), if the certificate holds
+    /// ([`DesignRecord::certified_gamma`]).
+    pub fn certified_radius_bound(&self) -> Option<f64> {
+        self.certified_gamma()?;
+        self.certificate.as_ref().and_then(|c| c.radius_bound)
     }
 }
 
@@ -238,6 +264,11 @@ fn slope_training(em: &ErrorModelStage) -> Vec<Vec<f64>> {
     (0..d.len()).map(|i| d.state(i).to_vec()).collect()
 }
 
+/// Target steps of the two-degree-of-freedom audit ([`sightline_robust::audit_plan_certificate`]).
+pub const AUDIT_TARGETS: usize = 40;
+/// Relative tolerance of its violation test (rounding of the sums).
+pub const AUDIT_TOLERANCE: f64 = 1e-9;
+
 /// Replace a design's certificate by that of `form` and wrap a two-degree-of-freedom
 /// controller; the robust designs of the two-degree-of-freedom form come from its own program.
 fn apply_form(
@@ -287,6 +318,21 @@ fn apply_form(
                     td::two_dof_certificate_iir(problem, c, task)?
                 }
                 (Some(_), Some(r)) => Some(td::two_dof_certificate_fir(problem, r, task)?),
+                _ => None,
+            };
+            d.record.audit = match (&d.controller, &d.response, &cert) {
+                (Some(LoopController::Fir(_)), Some(r), Some(c)) => {
+                    sightline_robust::audit_plan_certificate(
+                        problem,
+                        r,
+                        &task.plan,
+                        &task.start,
+                        &task.assignment,
+                        c,
+                        AUDIT_TARGETS,
+                        AUDIT_TOLERANCE,
+                    )?
+                }
                 _ => None,
             };
             d.record.certificate = cert.as_ref().map(|c| c.certificate.clone());
@@ -381,6 +427,8 @@ fn two_dof_design(
             seconds: s.seconds,
             form: CertificateForm::TwoDof,
             closeness: None,
+            map_failures: None,
+            audit: None,
         },
         controller,
         response: s.response,
@@ -446,6 +494,8 @@ fn design_waypoint(
                     seconds: s.seconds,
                     form: CertificateForm::Waypoint,
                     closeness: None,
+                    map_failures: None,
+                    audit: None,
                 },
                 controller,
                 response: s.response,
@@ -512,6 +562,8 @@ fn design_waypoint(
                     seconds: d.seconds,
                     form: CertificateForm::Waypoint,
                     closeness: None,
+                    map_failures: None,
+                    audit: None,
                 },
                 controller,
                 response: d.response,

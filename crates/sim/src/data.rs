@@ -232,6 +232,7 @@ pub fn train_perception(cfg: &SyntheticConfig) -> Result<TrainedPerception, SimE
         holdout_states,
         holdout_errors,
         failures: Default::default(),
+        failed_positions: Vec::new(),
         details: SyntheticData {
             summary,
             training_dataset: train,

@@ -82,6 +82,14 @@ pub struct ErrorModelStage {
     /// Grid samples of the slope estimate where the map gave no measurement (left out), over
     /// every radius candidate.
     pub slope_failures: usize,
+    /// Every position where the map was seen to fail: stage 1's failed frames, the failed far
+    /// test points and the failed slope samples.
+    pub failed_positions: Vec<Position>,
+    /// `min` over [`ErrorModelStage::failed_positions`] of the inf-norm distance to the nearest
+    /// training point of the safe set (state units); `None` when no failure was observed.
+    /// Lemma 3.1 covers measured errors only, so a certificate whose state bound `B` reaches this
+    /// distance is not certified ([`crate::summary::MapFailureCheck`]).
+    pub first_failure_distance: Option<f64>,
     /// Wall time (seconds).
     pub seconds: f64,
 }
@@ -132,6 +140,14 @@ pub struct ErrorModelSummary {
     /// out), over every radius candidate.
     #[serde(default)]
     pub slope_sample_failures: usize,
+    /// Positions where the map was seen to fail (failed training and hold-out frames, far test
+    /// points and slope samples).
+    #[serde(default)]
+    pub failures_observed: usize,
+    /// Inf-norm distance (state units) from the training data of the nearest observed failure;
+    /// `null`: none observed. A certificate holds only if its state bound `B` is below it.
+    #[serde(default)]
+    pub first_failure_distance: Option<f64>,
     /// Profile points (hold-out and far test points) with a training point within `r`: where
     /// Lemma 3.1's bound `b(x)` applies.
     #[serde(default)]
@@ -171,6 +187,8 @@ impl ErrorModelStage {
             candidates: self.candidates.clone(),
             test_point_failures: self.test_failures,
             slope_sample_failures: self.slope_failures,
+            failures_observed: self.failed_positions.len(),
+            first_failure_distance: self.first_failure_distance,
             profile_points_within_radius: self
                 .holdout_profile
                 .iter()
@@ -351,6 +369,9 @@ pub struct ErrorModelInputs<'a> {
     /// positions): the samples within `r` of each training point form its group
     /// (`estimate_slope_from_samples`). `None`: the grid through the oracle.
     pub slope_samples: Option<&'a [(Position, [f64; 2])]>,
+    /// Positions of the training and hold-out frames on which the map failed (stage 1): their
+    /// distance from the training data is part of the error model ([`ErrorModelStage::first_failure_distance`]).
+    pub failed_positions: &'a [Position],
 }
 
 /// Runs stage 2: `oracle` is `e(pos)` through the loop's camera and map. `progress` is called
@@ -421,6 +442,7 @@ pub fn build_error_model(
         _ => None,
     };
     let slope_failures = std::sync::atomic::AtomicUsize::new(0);
+    let slope_failed_at = std::sync::Mutex::new(Vec::<Position>::new());
     let slope_at = |r: f64| -> Result<SlopeEstimate, SimError> {
         if let Some((data0, samples0)) = &floored {
             return Ok(sightline_robust::fit::slope_from_neighbours(
@@ -449,8 +471,12 @@ pub fn build_error_model(
                 // The map failed somewhere in a ball (no measurement, e.g. a localisation
                 // failure): a cell-centre grid of the same spacing in every ball, evaluated
                 // here, with the failed samples left out and counted instead of aborting.
-                let (est, failed) = slope_without_failures(oracle, &centers, r, em)?;
-                slope_failures.fetch_add(failed, std::sync::atomic::Ordering::Relaxed);
+                let (est, count, failed) = slope_without_failures(oracle, &centers, r, em)?;
+                slope_failures.fetch_add(count, std::sync::atomic::Ordering::Relaxed);
+                slope_failed_at
+                    .lock()
+                    .expect("no panic while holding the lock")
+                    .extend(failed);
                 Ok(est)
             }
             other => Ok(other?),
@@ -525,6 +551,7 @@ pub fn build_error_model(
     let holdout = ErrorDataset::new(&hold_states, &hold_errs, Norm::Inf)?;
     let holdout_profile = safe_set.error_profile(&holdout)?;
     let mut test_failures = 0;
+    let mut failed_positions: Vec<Position> = inputs.failed_positions.to_vec();
     let test_profile = if !inputs.test_points.is_empty() {
         let pts = inputs.test_points;
         let mut errs = vec![vec![0.0; 2]; pts.len()];
@@ -540,6 +567,7 @@ pub fn build_error_model(
                 kept_e.push(e);
             } else {
                 test_failures += 1;
+                failed_positions.push([x[0], x[1]]);
             }
         }
         if kept_x.is_empty() {
@@ -557,6 +585,12 @@ pub fn build_error_model(
         .copied()
         .collect();
     let bins = bin_profile(&all, em.profile_bin_width)?;
+    failed_positions.extend(
+        slope_failed_at
+            .into_inner()
+            .expect("no panic while holding the lock"),
+    );
+    let first_failure_distance = nearest_failure(safe_set.data(), &failed_positions)?;
     Ok(ErrorModelStage {
         model,
         safe_set,
@@ -572,31 +606,49 @@ pub fn build_error_model(
         bins,
         test_failures,
         slope_failures: slope_failures.into_inner(),
+        failed_positions,
+        first_failure_distance,
         seconds: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// `min` over `failed` of the inf-norm distance to the nearest point of `training`; `None` for
+/// no failures.
+pub fn nearest_failure(
+    training: &ErrorDataset,
+    failed: &[Position],
+) -> Result<Option<f64>, SimError> {
+    let mut best: Option<f64> = None;
+    for p in failed {
+        let d = training.nearest(p)?.distance;
+        best = Some(best.map_or(d, |b: f64| b.min(d)));
+    }
+    Ok(best)
 }
 
 /// The slope on the grid of [`estimate_slope`] (inf-norm balls, `grid_points_per_axis` points
 /// per axis at cell centres) through `oracle`, leaving out the samples where the map gave no
 /// measurement (non-finite error); a centre without a measurement has no ball. Returns the
-/// estimate and the number of samples (centres included) left out.
+/// estimate, the number of samples left out (a failed centre counts with its whole grid) and
+/// the positions where the map failed (a failed centre alone: its grid is not evaluated).
 fn slope_without_failures(
     oracle: &dyn ErrorOracle,
     centers: &[Vec<f64>],
     r: f64,
     em: &ErrorModelSettings,
-) -> Result<(SlopeEstimate, usize), SimError> {
+) -> Result<(SlopeEstimate, usize, Vec<Position>), SimError> {
     use rayon::prelude::*;
+    type Group = (Option<sightline_robust::LocalSamples>, usize, Vec<Position>);
     let m = em.grid_points_per_axis.max(1);
-    let per: Vec<(Option<sightline_robust::LocalSamples>, usize)> = centers
+    let per: Vec<Group> = centers
         .par_iter()
         .map(|c| {
             let mut e_d = vec![0.0; 2];
             oracle.error(c, &mut e_d);
             if !e_d.iter().all(|v| v.is_finite()) {
-                return (None, 1 + m * m);
+                return (None, 1 + m * m, vec![[c[0], c[1]]]);
             }
-            let (mut states, mut errors, mut failed) = (Vec::new(), Vec::new(), 0);
+            let (mut states, mut errors, mut failed) = (Vec::new(), Vec::new(), Vec::new());
             for i in 0..m {
                 for j in 0..m {
                     let x = vec![
@@ -609,7 +661,7 @@ fn slope_without_failures(
                         states.push(x);
                         errors.push(e);
                     } else {
-                        failed += 1;
+                        failed.push([x[0], x[1]]);
                     }
                 }
             }
@@ -619,13 +671,19 @@ fn slope_without_failures(
                 states,
                 errors,
             };
-            (Some(g), failed)
+            let n = failed.len();
+            (Some(g), n, failed)
         })
         .collect();
-    let failed = per.iter().map(|p| p.1).sum();
-    let groups: Vec<_> = per.into_iter().filter_map(|p| p.0).collect();
+    let count = per.iter().map(|p| p.1).sum();
+    let mut at = Vec::new();
+    let mut groups = Vec::new();
+    for (g, _, f) in per {
+        at.extend(f);
+        groups.extend(g);
+    }
     let est = sightline_robust::estimate_slope_from_samples(&groups, r, Norm::Inf)?;
-    Ok((est, failed))
+    Ok((est, count, at))
 }
 
 /// `count` positions uniform over the box `fov_x x fov_y` (seeded by `seed`; the synthetic

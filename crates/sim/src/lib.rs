@@ -27,6 +27,7 @@ pub mod controllers;
 pub mod dashboard;
 pub mod data;
 pub mod design_data;
+pub mod design_file;
 pub mod error;
 pub mod error_model;
 pub mod explore;

@@ -118,6 +118,9 @@ pub struct Stages<C, M, D> {
     pub times: crate::StageTimes,
     /// The norm of the recorded tracking and perception errors (`rollouts.tracking_norm`).
     pub tracking_norm: crate::config::TrackingNorm,
+    /// Controller files of the FIR designs of the known-reference and two-degree-of-freedom
+    /// forms (`design_<key>.json`, [`crate::design_file`]); empty for the waypoint form.
+    pub design_files: Vec<(String, Vec<u8>)>,
 }
 
 /// Stages 1-4 of `scenario` on the current rayon pool (no files written).
@@ -175,6 +178,7 @@ pub fn run_stages<S: Scenario>(scenario: &S, progress: bool) -> Result<StagesOf<
         holdout_errors: &trained.holdout_errors,
         test_points: &test_points,
         slope_samples: slope_samples.as_deref(),
+        failed_positions: &trained.failed_positions,
     };
     let em = build_error_model(&inputs, &oracle, &|| bar.inc(1))?;
     bar.finish();
@@ -185,10 +189,37 @@ pub fn run_stages<S: Scenario>(scenario: &S, progress: bool) -> Result<StagesOf<
         "synthesis (robust L1, robust LQG, nominal L1, nominal LQG)",
     );
     let form = form_task(scenario, &core, &em)?;
-    let designs = crate::controllers::design_all_form(&core.design, &em, &form, &|_| bar.inc(1))?;
+    let mut designs =
+        crate::controllers::design_all_form(&core.design, &em, &form, &|_| bar.inc(1))?;
     bar.finish();
+    // Lemma 3.1 covers measured errors only: a certificate whose state bound reaches an
+    // observed map failure is withdrawn (`summary::MapFailureCheck`).
+    for d in &mut designs {
+        crate::summary::apply_map_failure_rule(
+            &mut d.record,
+            em.failed_positions.len(),
+            em.first_failure_distance,
+        );
+    }
     let t_syn = t0.elapsed().as_secs_f64();
 
+    let mut design_files = Vec::new();
+    if !matches!(form, crate::controllers::FormTask::Waypoint) {
+        let sys = crate::error_model::robust_problem(
+            &core.design,
+            em.model,
+            &em.task,
+            sightline_robust::synthesis::RobustObjective::L1,
+        )?
+        .system;
+        let plan = match &form {
+            crate::controllers::FormTask::TwoDof(t) => Some(t.as_ref()),
+            _ => None,
+        };
+        for d in &designs {
+            design_files.extend(crate::design_file::design_file(&sys, d, plan)?);
+        }
+    }
     let setup = RolloutSetup {
         camera: &trained.camera,
         map: &trained.map,
@@ -205,7 +236,16 @@ pub fn run_stages<S: Scenario>(scenario: &S, progress: bool) -> Result<StagesOf<
         .iter()
         .find(|d| d.kind == ControllerKind::RobustL1)
         .and_then(|d| d.record.certified_gamma());
-    let active = designs.iter().filter(|d| d.controller.is_some()).count();
+    let rolled = |k: ControllerKind| {
+        core.rollouts
+            .designs
+            .as_ref()
+            .is_none_or(|list| list.contains(&k))
+    };
+    let active = designs
+        .iter()
+        .filter(|d| d.controller.is_some() && rolled(d.kind))
+        .count();
     let bar = pg.bar(
         (active * core.rollouts.count) as u64,
         "closed-loop rollouts",
@@ -219,8 +259,8 @@ pub fn run_stages<S: Scenario>(scenario: &S, progress: bool) -> Result<StagesOf<
             (None, None) => (None, GammaSource::None),
         };
         let traces = match &d.controller {
-            Some(c) => run_rollouts(&setup, c, gamma, &|| bar.inc(1))?,
-            None => Vec::new(),
+            Some(c) if rolled(d.kind) => run_rollouts(&setup, c, gamma, &|| bar.inc(1))?,
+            _ => Vec::new(),
         };
         rows.push(summarize_controller(
             &d.record, gamma, source, &em.task, &traces,
@@ -249,6 +289,7 @@ pub fn run_stages<S: Scenario>(scenario: &S, progress: bool) -> Result<StagesOf<
         },
         error_model: em,
         tracking_norm: core.rollouts.tracking_norm,
+        design_files,
     })
 }
 
@@ -276,6 +317,7 @@ fn form_task<S: Scenario>(
             let training: Vec<Vec<f64>> = (0..d.len()).map(|i| d.state(i).to_vec()).collect();
             FormTask::TwoDof(Box::new(crate::two_dof::two_dof_task(
                 reference,
+                core.design.synthesis.plan,
                 core.design.dt,
                 core.design.input_scaling.gain(core.design.dt),
                 core.design.synthesis.velocity_scale,
@@ -313,6 +355,9 @@ pub fn write_report<C, M, D>(
         dir,
         &stages.controllers,
     )?);
+    for (name, bytes) in &stages.design_files {
+        files.push(dir.write_file(name, bytes)?);
+    }
     Ok(files)
 }
 

@@ -282,9 +282,14 @@ pub fn write_summary_table(
             }),
             opt(r.max_perception_error),
             opt(r.left_view_share),
-            match &r.certificate_check {
-                Some(c) => Cell::from(c.violations()),
-                None => Cell::Text("n/a (not certified)".into()),
+            match (&r.certificate_check, &r.map_failures) {
+                (Some(c), _) => Cell::from(c.violations()),
+                (None, Some(m)) if !m.holds => Cell::Text(format!(
+                    "n/a (not certified: map failure {:.4} from the data, within B = {:.4})",
+                    m.first_failure_distance.unwrap_or(0.0),
+                    m.radius_bound
+                )),
+                (None, _) => Cell::Text("n/a (not certified)".into()),
             },
             Cell::Float(r.synthesis_seconds),
         ])?;

@@ -18,6 +18,66 @@ use crate::rollout::RolloutTrace;
 /// Relative slack of the certificate check (rounding of the loop's arithmetic).
 pub const CHECK_SLACK: f64 = 1e-9;
 
+/// The map-failure rule of a certificate. Lemma 3.1 bounds measured errors only; on a frame where
+/// the map returns nothing the loop holds its last estimate, and no bound on the error that adds
+/// is proven here. So a certificate (of any form) holds only if no failure of the map was
+/// observed within its state bound `B` of the training data: `first_failure_distance > B`, the
+/// distance of the nearest observed failure (failed training and hold-out frames, far test
+/// points, slope samples; [`crate::error_model::ErrorModelStage::first_failure_distance`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MapFailureCheck {
+    /// Positions where the map was seen to fail while the error model was built.
+    pub failures_observed: usize,
+    /// Inf-norm distance of the nearest of them from the training data (`None`: none).
+    pub first_failure_distance: Option<f64>,
+    /// The certificate's state bound `B`.
+    pub radius_bound: f64,
+    /// `first_failure_distance > B` (or no failure observed).
+    pub holds: bool,
+}
+
+impl MapFailureCheck {
+    /// The rule for a certificate with state bound `radius_bound`.
+    pub fn new(
+        failures_observed: usize,
+        first_failure_distance: Option<f64>,
+        radius_bound: f64,
+    ) -> Self {
+        Self {
+            failures_observed,
+            first_failure_distance,
+            radius_bound,
+            holds: first_failure_distance.is_none_or(|d| d > radius_bound),
+        }
+    }
+}
+
+/// Applies [`MapFailureCheck`] to a design whose certificate's condition holds (others are left
+/// alone); a withdrawn certificate gets a diagnosis that says why.
+pub fn apply_map_failure_rule(
+    record: &mut DesignRecord,
+    failures_observed: usize,
+    first_failure_distance: Option<f64>,
+) {
+    let Some(b) = record.certificate.as_ref().and_then(|c| c.radius_bound) else {
+        return;
+    };
+    let check = MapFailureCheck::new(failures_observed, first_failure_distance, b);
+    if !check.holds {
+        let why = format!(
+            "not certified: the map failed {:.6} (state units) from the training data, within the \
+             certificate's state bound B = {b:.6}; Lemma 3.1 does not cover frames without a \
+             measurement",
+            first_failure_distance.unwrap_or(0.0)
+        );
+        record.diagnosis = Some(match record.diagnosis.take() {
+            Some(m) => format!("{why}; {m}"),
+            None => why,
+        });
+    }
+    record.map_failures = Some(check);
+}
+
 /// Which `gamma` the safe-set statistics of a controller use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -47,6 +107,10 @@ pub struct CertificateCheck {
     pub safe_set_violations: usize,
     /// Rollouts with some `dist(C xi_k) > radius_bound`.
     pub radius_violations: usize,
+    /// Rollouts in which the map failed at least once: a failure inside the certified bound
+    /// (or the state had left it, a radius violation), which the certificate does not cover.
+    #[serde(default)]
+    pub failure_rollouts: usize,
     /// `max_k ||e_k|| / gamma` over the checked rollouts.
     pub worst_error_over_gamma: f64,
 }
@@ -54,7 +118,10 @@ pub struct CertificateCheck {
 impl CertificateCheck {
     /// Total violations (rollouts counted once per kind).
     pub fn violations(&self) -> usize {
-        self.gamma_violations + self.safe_set_violations + self.radius_violations
+        self.gamma_violations
+            + self.safe_set_violations
+            + self.radius_violations
+            + self.failure_rollouts
     }
 }
 
@@ -107,6 +174,10 @@ pub struct ControllerSummary {
     /// Failures by kind, over all rollouts.
     #[serde(default)]
     pub failure_reasons: crate::types::FailureCounts,
+    /// The map-failure rule of its certificate ([`MapFailureCheck`]; `holds = false`: the
+    /// theorem's condition holds but a map failure was observed within `B`, so not certified).
+    #[serde(default)]
+    pub map_failures: Option<MapFailureCheck>,
 }
 
 /// Type-7 quantile of a sorted, non-empty slice.
@@ -125,9 +196,8 @@ pub fn certificate_check(
     task: &TaskBounds,
     traces: &[RolloutTrace],
 ) -> Option<CertificateCheck> {
-    let cert = record.certificate.as_ref()?;
-    let gamma = cert.gamma?;
-    let radius_bound = cert.radius_bound?;
+    let gamma = record.certified_gamma()?;
+    let radius_bound = record.certified_radius_bound()?;
     let mut c = CertificateCheck {
         gamma,
         radius_bound,
@@ -136,6 +206,7 @@ pub fn certificate_check(
         gamma_violations: 0,
         safe_set_violations: 0,
         radius_violations: 0,
+        failure_rollouts: 0,
         worst_error_over_gamma: 0.0,
     };
     let tol = |v: f64| v * (1.0 + CHECK_SLACK) + CHECK_SLACK;
@@ -156,6 +227,9 @@ pub fn certificate_check(
         }
         if t.worst_distance() > tol(radius_bound) {
             c.radius_violations += 1;
+        }
+        if t.perception_failures > 0 {
+            c.failure_rollouts += 1;
         }
     }
     Some(c)
@@ -213,5 +287,6 @@ pub fn summarize_controller(
             }
             m
         },
+        map_failures: record.map_failures,
     }
 }

@@ -168,6 +168,10 @@ pub struct Trained<C, M, D> {
     /// Training (or hold-out) images on which the map failed, by reason (they carry no error
     /// and are not part of the error model's data).
     pub failures: FailureCounts,
+    /// Positions of the training and hold-out images on which the map failed (the error model
+    /// measures their distance from the training data: a certificate holds only if no failure
+    /// was observed within its state bound).
+    pub failed_positions: Vec<Position>,
     /// Experiment-specific details (the map's fit, datasets to save).
     pub details: D,
 }
@@ -191,6 +195,19 @@ pub fn measure_errors<C: Camera, M: PerceptionMap<C::Image>>(
     states: &[State],
     noise_seed: u64,
     failures: &mut FailureCounts,
+) -> Result<(Vec<State>, Vec<[f64; 2]>), SimError> {
+    measure_errors_recording(camera, map, states, noise_seed, failures, &mut Vec::new())
+}
+
+/// [`measure_errors`], also appending the position of every state where the map failed to
+/// `failed` (in the order of `states`).
+pub fn measure_errors_recording<C: Camera, M: PerceptionMap<C::Image>>(
+    camera: &C,
+    map: &M,
+    states: &[State],
+    noise_seed: u64,
+    failures: &mut FailureCounts,
+    failed: &mut Vec<Position>,
 ) -> Result<(Vec<State>, Vec<[f64; 2]>), SimError> {
     use rayon::prelude::*;
     let out: Vec<Result<Result<[f64; 2], PerceptionFailure>, SimError>> = states
@@ -216,7 +233,10 @@ pub fn measure_errors<C: Camera, M: PerceptionMap<C::Image>>(
                 kept.push(*x);
                 errs.push(e);
             }
-            Err(f) => *failures.entry(f.key().to_string()).or_insert(0) += 1,
+            Err(f) => {
+                *failures.entry(f.key().to_string()).or_insert(0) += 1;
+                failed.push(position_of(x));
+            }
         }
     }
     Ok((kept, errs))

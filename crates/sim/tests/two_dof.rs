@@ -1,7 +1,9 @@
 //! The two-degree-of-freedom plan of the loop and the settings it needs.
 
 use sightline_sim::pipeline::{Position, Reference};
-use sightline_sim::two_dof::{check_rollouts, two_dof_task, CertificateForm};
+use sightline_sim::two_dof::{
+    check_plan, check_rollouts, two_dof_task, CertificateForm, PlanSource,
+};
 use sightline_sim::SyntheticConfig;
 
 struct Circle(usize);
@@ -20,7 +22,17 @@ fn the_plan_is_followed_exactly_and_passes_through_the_reference() {
     let (dt, gain) = (0.1, 0.1);
     let reference = Circle(50);
     let training: Vec<Vec<f64>> = (0..50).map(|k| reference.at(k).to_vec()).collect();
-    let task = two_dof_task(&reference, dt, gain, 1.0, 20, 0.01, &training).unwrap();
+    let task = two_dof_task(
+        &reference,
+        PlanSource::Reference,
+        dt,
+        gain,
+        1.0,
+        20,
+        0.01,
+        &training,
+    )
+    .unwrap();
     assert_eq!(task.assignment.len(), 20 + 50);
     // Simulate the double integrator under u_ff alone for two laps from x_plan(0).
     let mut x = task.states[0];
@@ -60,7 +72,17 @@ fn a_plan_the_plant_cannot_follow_is_refused() {
             10
         }
     }
-    let err = two_dof_task(&Bad, 0.1, 0.1, 1.0, 5, 0.0, &[vec![0.0, 0.0]]).unwrap_err();
+    let err = two_dof_task(
+        &Bad,
+        PlanSource::Reference,
+        0.1,
+        0.1,
+        1.0,
+        5,
+        0.0,
+        &[vec![0.0, 0.0]],
+    )
+    .unwrap_err();
     let msg = err.to_string();
     assert!(msg.contains("NaN") || msg.contains("finite"), "{msg}");
 }
@@ -98,4 +120,75 @@ fn max_radius_bounds_the_radius() {
     assert!(e.contains("error_model.radius"), "{e}");
     // The default is unchanged: no limit.
     assert_eq!(SyntheticConfig::default().error_model.max_radius, None);
+}
+
+#[test]
+fn a_plan_through_the_training_points_is_followed_exactly() {
+    // Training points: the circle of radius 1.01 at the half steps of a 40-step reference, so no
+    // training point lies on the reference (distance >= 0.01 from every reference point).
+    let (dt, gain) = (0.1, 0.1);
+    let reference = Circle(40);
+    let training: Vec<Vec<f64>> = (0..80)
+        .map(|j| {
+            let a = std::f64::consts::TAU * j as f64 / 80.0;
+            vec![1.01 * a.cos(), 1.01 * a.sin()]
+        })
+        .collect();
+    let through = two_dof_task(
+        &reference,
+        PlanSource::Training,
+        dt,
+        gain,
+        1.0,
+        10,
+        0.0,
+        &training,
+    )
+    .unwrap();
+    let along = two_dof_task(
+        &reference,
+        PlanSource::Reference,
+        dt,
+        gain,
+        1.0,
+        10,
+        0.0,
+        &training,
+    )
+    .unwrap();
+    // Reference point k sits at angle 2 pi k / 40 = training point 2k's angle: nearest is
+    // training point 2k, 0.01 away radially.
+    let mut x = through.states[0];
+    for k in 0..80 {
+        let q = &training[(2 * k) % 80];
+        assert!(
+            (x[0] - q[0]).abs() < 1e-9 && (x[2] - q[1]).abs() < 1e-9,
+            "step {k}: {x:?} vs {q:?}"
+        );
+        let r = reference.at(k);
+        let o = through.plan_offset[k % 40];
+        assert!((o[0] - (q[0] - r[0])).abs() < 1e-12 && (o[1] - (q[1] - r[1])).abs() < 1e-12);
+        let u = through.u_ff[k % 40];
+        x = [
+            x[0] + dt * x[1],
+            x[1] + gain * u[0],
+            x[2] + dt * x[3],
+            x[3] + gain * u[1],
+        ];
+    }
+    assert!(sightline_sim::two_dof::plan_distance(&through).unwrap() < 1e-12);
+    // Along the reference the distance is the radial 0.01 (inf-norm: 0.01 max(|cos|, |sin|)).
+    let d = sightline_sim::two_dof::plan_distance(&along).unwrap();
+    assert!((d - 0.01).abs() < 1e-9, "{d}");
+    assert!(along.plan_offset.iter().all(|o| *o == [0.0, 0.0]));
+}
+
+#[test]
+fn a_plan_through_training_points_needs_the_two_dof_form() {
+    let e = check_plan(CertificateForm::Known, PlanSource::Training)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("synthesis.plan"), "{e}");
+    assert!(check_plan(CertificateForm::TwoDof, PlanSource::Training).is_ok());
+    assert!(check_plan(CertificateForm::Waypoint, PlanSource::Reference).is_ok());
 }

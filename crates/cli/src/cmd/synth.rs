@@ -64,7 +64,11 @@ pub fn run(a: Args) -> Result<i32, CliError> {
     match response {
         Some(resp) if verdict == Verdict::Ok => {
             let (json_path, npz) = export::save_paths(&path);
-            synth::save_controller(&json_path, &cfg.system, &resp, value)?;
+            let ff = match sightline_front::reference::load(&cfg)? {
+                Some(d) => sightline_front::reference::feedforward_section(&cfg, &d)?,
+                None => None,
+            };
+            synth::save_controller_with_plan(&json_path, &cfg.system, &resp, value, ff)?;
             export::save_npz_beside(&json_path, &npz)?;
             if !json {
                 println!(

@@ -37,7 +37,7 @@ use crate::cnn::{
 };
 use crate::error::SimError;
 use crate::progress::Progress;
-use crate::types::{measure_errors, FailureCounts, Measurement, PerceptionMap, Trained};
+use crate::types::{measure_errors_recording, FailureCounts, Measurement, PerceptionMap, Trained};
 
 /// The fitted convolutional map as a perception map of dashboard frames.
 #[derive(Debug, Clone)]
@@ -230,20 +230,23 @@ impl DashboardMap for CnnMap {
             })
             .collect();
         let mut failures = FailureCounts::new();
+        let mut failed_positions = Vec::new();
         let bar = pg.spinner("rendering the error model's training and hold-out frames");
-        let (ts, te) = measure_errors(
+        let (ts, te) = measure_errors_recording(
             &ctx.camera,
             &map,
             &train_states,
             ctx.seeds.pixel_noise,
             &mut failures,
+            &mut failed_positions,
         )?;
-        let (hs, he) = measure_errors(
+        let (hs, he) = measure_errors_recording(
             &ctx.camera,
             &map,
             &hold_states,
             ctx.seeds.pixel_noise,
             &mut failures,
+            &mut failed_positions,
         )?;
         // The hold-out frames again, for the split along / across the loop of both readouts
         // (the same poses as `measure_errors` renders: the tangent heading).
@@ -308,6 +311,7 @@ impl DashboardMap for CnnMap {
             holdout_states: hs,
             holdout_errors: he,
             failures,
+            failed_positions,
             details: summary,
         })
     }

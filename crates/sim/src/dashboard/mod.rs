@@ -46,8 +46,8 @@ use crate::config::{
 };
 use crate::error::{invalid, SimError};
 use crate::pipeline::{
-    measure_errors, position_of, tracking_trajectories, Camera, CoreSettings, FailureCounts,
-    PerceptionMap, Position, Reference, Scenario, State, Trained,
+    measure_errors_recording, position_of, tracking_trajectories, Camera, CoreSettings,
+    FailureCounts, PerceptionMap, Position, Reference, Scenario, State, Trained,
 };
 use crate::progress::Progress;
 use crate::{finish_run, run_stages, write_report, ExperimentSummary, RunOptions};
@@ -430,6 +430,7 @@ impl DashboardConfig {
         check_nonneg("rollouts.reference_offset", ro.reference_offset)?;
         check_nonneg("rollouts.reference_noise", ro.reference_noise)?;
         crate::two_dof::check_rollouts(self.synthesis.certificate, ro)?;
+        crate::two_dof::check_plan(self.synthesis.certificate, self.synthesis.plan)?;
         let band_units = c.view_band / self.plant.metres_per_unit;
         let margin = t
             .perturbation
@@ -692,23 +693,26 @@ impl DashboardContext<'_> {
         pg: &Progress,
     ) -> Result<Trained<SceneCamera, M, M::Summary>, SimError> {
         let mut failures = FailureCounts::new();
+        let mut failed_positions = Vec::new();
         let (ts, te, hs, he) = match &self.recording {
             None => {
                 let (train, hold) = self.training_states()?;
                 let bar = pg.spinner("rendering training and hold-out frames");
-                let (ts, te) = measure_errors(
+                let (ts, te) = measure_errors_recording(
                     &self.camera,
                     &map,
                     &train,
                     self.seeds.pixel_noise,
                     &mut failures,
+                    &mut failed_positions,
                 )?;
-                let (hs, he) = measure_errors(
+                let (hs, he) = measure_errors_recording(
                     &self.camera,
                     &map,
                     &hold,
                     self.seeds.pixel_noise,
                     &mut failures,
+                    &mut failed_positions,
                 )?;
                 bar.finish();
                 (ts, te, hs, he)
@@ -748,7 +752,8 @@ impl DashboardContext<'_> {
                             }
                         }
                         crate::pipeline::Measurement::Failed(f) => {
-                            *failures.entry(f.key().to_string()).or_insert(0) += 1
+                            *failures.entry(f.key().to_string()).or_insert(0) += 1;
+                            failed_positions.push(position_of(&x));
                         }
                     }
                 }
@@ -775,6 +780,7 @@ impl DashboardContext<'_> {
             holdout_states: hs,
             holdout_errors: he,
             failures,
+            failed_positions,
             details: summary,
         })
     }

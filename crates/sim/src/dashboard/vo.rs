@@ -35,8 +35,8 @@ use super::{DashboardContext, DashboardMap, MapBuild, SceneCamera};
 use crate::error::{invalid, SimError};
 use crate::progress::Progress;
 use crate::types::{
-    measure_errors, Camera, FailureCounts, Measurement, PerceptionFailure, PerceptionMap, State,
-    Trained,
+    measure_errors_recording, Camera, FailureCounts, Measurement, PerceptionFailure, PerceptionMap,
+    State, Trained,
 };
 use crate::vo::{camera_pose, image_seed, vehicle_pose};
 
@@ -454,14 +454,16 @@ impl DashboardMap for VoMap {
         bar.finish();
         let m = ctx.config.plant.metres_per_unit;
         let mut failures = FailureCounts::new();
+        let mut failed_positions = Vec::new();
         let n = s.database_frames;
         let db_states: Vec<State> = (0..n).map(|i| loop_state(ctx, i, n)).collect();
-        let (ts, te) = measure_errors(
+        let (ts, te) = measure_errors_recording(
             &ctx.camera,
             &map,
             &db_states,
             ctx.seeds.pixel_noise,
             &mut failures,
+            &mut failed_positions,
         )?;
         summary.training_localised = ts.len();
         let db_pos: Vec<[f64; 2]> = db_states.iter().map(|x| [x[0], x[2]]).collect();
@@ -500,6 +502,7 @@ impl DashboardMap for VoMap {
                 }
                 Measurement::Failed(f) => {
                     *failures.entry(f.key().to_string()).or_insert(0) += 1;
+                    failed_positions.push([x[0], x[2]]);
                     *profile_failures.entry(f.key().to_string()).or_insert(0) += 1;
                     samples.push(ProfileSample {
                         distance_m: d,
@@ -532,6 +535,7 @@ impl DashboardMap for VoMap {
             holdout_states: hs,
             holdout_errors: he,
             failures,
+            failed_positions,
             details: summary,
         })
     }

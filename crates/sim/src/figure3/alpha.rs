@@ -203,6 +203,8 @@ pub fn design(
             seconds: t0.elapsed().as_secs_f64(),
             form: crate::two_dof::CertificateForm::Waypoint,
             closeness: None,
+            map_failures: None,
+            audit: None,
         },
         controller,
         response: s.response,
