@@ -1522,6 +1522,9 @@ pub fn run(a: &DesignArgs) -> Result<Outcome, CliError> {
                 solves: syn.solves,
                 diagnosis: syn.diagnosis.clone(),
                 certificate_spec: Some(problem.certificate_spec()),
+                reference_form: Default::default(),
+                reference_certificate: None,
+                reference_file: None,
             };
             let json = tmp.join("controller.json");
             let value = serde_json::to_value(&rep).expect("report serialises");

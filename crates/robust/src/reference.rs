@@ -787,7 +787,7 @@ pub fn audit_plan_certificate(
         escaped: false,
         violation: false,
     };
-    let mut record = |r: &mut PlanAuditReport, (d, e, esc): (f64, f64, bool), k, i| {
+    let record = |r: &mut PlanAuditReport, (d, e, esc): (f64, f64, bool), k, i| {
         r.runs += 1;
         r.escaped |= esc;
         if d > r.worst_distance {

@@ -44,6 +44,42 @@ pub enum CertificateForm {
     TwoDof,
 }
 
+/// Where the two-degree-of-freedom plan's positions come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlanSource {
+    /// The reference loop itself: `c_k = r_k`.
+    #[default]
+    Reference,
+    /// At every step the training point nearest (inf-norm) to the reference point: the plan
+    /// passes through the training data, so its distance from the data is zero. Any periodic
+    /// position sequence is followed exactly by the double integrator (velocities from the
+    /// position differences, inputs from the velocity differences).
+    Training,
+}
+
+impl PlanSource {
+    /// `true` for the default, [`PlanSource::Reference`].
+    pub fn is_reference(&self) -> bool {
+        *self == PlanSource::Reference
+    }
+}
+
+/// `synthesis.plan = "training"` needs `synthesis.certificate = "two_dof"` (error naming
+/// `synthesis.plan`).
+pub fn check_plan(form: CertificateForm, plan: PlanSource) -> Result<(), SimError> {
+    if plan == PlanSource::Training && form != CertificateForm::TwoDof {
+        return Err(SimError::InvalidConfig {
+            field: "synthesis.plan",
+            value: "training".into(),
+            fix: "\"reference\" (the default) unless synthesis.certificate = \"two_dof\": only \
+                  a two-degree-of-freedom controller follows a plan"
+                .into(),
+        });
+    }
+    Ok(())
+}
+
 /// The rollout settings the two-degree-of-freedom form needs: no reference offset, no reference
 /// noise (the plan is known exactly; either would act as an unmodelled measurement bias) and no
 /// Gaussian start (the start set is the box `initial_position_perturbation` around the plan's
@@ -87,6 +123,9 @@ pub struct TwoDofTask {
     pub start: StartSet,
     /// The training point assigned to each evaluated step (`T + period` rows).
     pub assignment: Vec<Vec<f64>>,
+    /// `q_k - r_k`, one period: the plan's position minus the reference's (zero for
+    /// [`PlanSource::Reference`]); the feedback acts on `y - q_k = (y - r_k) - (q_k - r_k)`.
+    pub plan_offset: Vec<[f64; 2]>,
 }
 
 /// The start box of the loop: positions `+- a`, velocities exact.
@@ -94,9 +133,12 @@ fn start_box(a: f64) -> Result<StartSet, SimError> {
     Ok(StartSet::new(vec![0.0; 4], vec![a, 0.0, a, 0.0])?)
 }
 
-/// The plan along `reference` (module docs) and its assignment to `training` (slope points).
+/// The plan along `reference` (module docs; with [`PlanSource::Training`] through the training
+/// points nearest to it) and its assignment to `training` (slope points).
+#[allow(clippy::too_many_arguments)]
 pub fn two_dof_task(
     reference: &dyn Reference,
+    source: PlanSource,
     dt: f64,
     input_gain: f64,
     velocity_scale: f64,
@@ -105,7 +147,23 @@ pub fn two_dof_task(
     training: &[Vec<f64>],
 ) -> Result<TwoDofTask, SimError> {
     let period = reference.period();
-    let c = |k: usize| reference.at(k % period);
+    let centre: Vec<[f64; 2]> = match source {
+        PlanSource::Reference => (0..period).map(|k| reference.at(k)).collect(),
+        PlanSource::Training => {
+            let pts: Vec<Vec<f64>> = (0..period).map(|k| reference.at(k).to_vec()).collect();
+            assign_nearest(training, &pts)?
+                .into_iter()
+                .map(|p| [p[0], p[1]])
+                .collect()
+        }
+    };
+    let offset: Vec<[f64; 2]> = (0..period)
+        .map(|k| {
+            let r = reference.at(k);
+            [centre[k][0] - r[0], centre[k][1] - r[1]]
+        })
+        .collect();
+    let c = |k: usize| centre[k % period];
     let states: Vec<[f64; 4]> = (0..period)
         .map(|k| {
             let (a, b) = (c(k), c(k + 1));
@@ -165,6 +223,7 @@ pub fn two_dof_task(
         u_ff,
         start: start_box(start_perturbation)?,
         assignment,
+        plan_offset: offset,
     })
 }
 
@@ -276,12 +335,15 @@ pub fn known_certificate_fir(
     Ok(certify_closeness(&problem.model, x, cl)?)
 }
 
-/// A loop controller plus a periodic feedforward, `u = u_ff(k) + K(y - r)`, and the plan's
-/// start state (the rollout starts there).
+/// A loop controller plus a periodic feedforward, `u = u_ff(k) + K(y - q_k)`, and the plan's
+/// start state (the rollout starts there). The loop feeds the controller `y - r_k`; the
+/// controller subtracts `q_k - r_k` ([`Feedforward::plan_offset`]).
 #[derive(Debug, Clone)]
 pub struct Feedforward {
     /// `u_ff(k)`, one period.
     pub u_ff: std::sync::Arc<Vec<[f64; 2]>>,
+    /// `q_k - r_k`, one period (all zero when the plan is the reference).
+    pub plan_offset: std::sync::Arc<Vec<[f64; 2]>>,
     /// `x_plan(0)` in plant coordinates.
     pub start: [f64; 4],
     /// Steps since the last reset.
@@ -293,6 +355,7 @@ impl Feedforward {
     pub fn of(task: &TwoDofTask) -> Self {
         Self {
             u_ff: std::sync::Arc::new(task.u_ff.clone()),
+            plan_offset: std::sync::Arc::new(task.plan_offset.clone()),
             start: task.states[0],
             k: 0,
         }
