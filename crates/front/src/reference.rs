@@ -146,7 +146,7 @@ fn one_period(
     }
     let len = rows.len();
     let p = period.unwrap_or(len);
-    if p == 0 || len % p != 0 {
+    if p == 0 || !len.is_multiple_of(p) {
         return Err(invalid(
             "robust.period",
             format!(
@@ -293,7 +293,7 @@ pub fn load(cfg: &Config) -> Result<Option<ReferenceData>, CliError> {
                     .map(|(a, b)| (a - b).abs())
                     .fold(0.0, f64::max);
                 let scale = rows[0].iter().map(|v| v.abs()).fold(1.0, f64::max);
-                if !(d <= PLAN_TOLERANCE * scale) {
+                if d.is_nan() || d > PLAN_TOLERANCE * scale {
                     return Err(invalid(
                         "robust.start_state",
                         format!(
@@ -379,7 +379,8 @@ fn plan_inputs(
         x = a * &x + b * uk;
     }
     let scale = rows.iter().flatten().map(|v| v.abs()).fold(1.0, f64::max);
-    if !(dev <= PLAN_TOLERANCE * scale && worst <= PLAN_TOLERANCE * scale) {
+    let tol = PLAN_TOLERANCE * scale;
+    if dev.is_nan() || worst.is_nan() || dev > tol || worst > tol {
         return Err(invalid(
             "robust.reference_file",
             format!(
