@@ -482,9 +482,10 @@ fn tree(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
 
 /// The time fields of the JSON outputs: wall times (`times`, the stage times of
 /// `results.json`; `seconds`, `*_seconds`; the VO map's `database_build_s`,
-/// `database_render_s`, `*_s`) and the start time.
+/// `database_render_s`, `*_s`; the CNN fit's `fit_times`, `*_times`) and the start time.
 fn is_time_key(k: &str) -> bool {
     k == "times"
+        || k.ends_with("_times")
         || k == "seconds"
         || k.ends_with("_seconds")
         || k.ends_with("_s")
@@ -515,6 +516,7 @@ fn normalised(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
         if name.ends_with(".json") {
             let mut v: Value = serde_json::from_slice(bytes).unwrap();
             strip_times(&mut v);
+            strip_time_columns(&mut v);
             if name == "manifest.json" {
                 let list = v["files"].as_array_mut().expect("manifest files");
                 for f in list.iter_mut() {
@@ -528,7 +530,7 @@ fn normalised(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
             *bytes = serde_json::to_vec_pretty(&v).unwrap();
         } else if name.ends_with(".md") {
             let text = String::from_utf8(bytes.clone()).unwrap();
-            *bytes = text
+            *bytes = strip_time_cells(&text)
                 .lines()
                 .filter(|l| !is_time_line(l))
                 .collect::<Vec<_>>()
@@ -537,6 +539,61 @@ fn normalised(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
         }
     }
     files
+}
+
+/// A column of a results table that holds a wall time (`synthesis time (s)`).
+fn is_time_column(name: &str) -> bool {
+    name.contains("time (s)")
+}
+
+/// Removes the wall-time columns of a `{columns, rows}` table (`summary.json`).
+fn strip_time_columns(v: &mut Value) {
+    let Some(cols) = v.get("columns").and_then(Value::as_array) else {
+        return;
+    };
+    let drop: Vec<usize> = cols
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| c.as_str().is_some_and(is_time_column))
+        .map(|(i, _)| i)
+        .collect();
+    if let Some(rows) = v.get_mut("rows").and_then(Value::as_array_mut) {
+        for row in rows.iter_mut().filter_map(Value::as_array_mut) {
+            for &i in drop.iter().rev() {
+                if i < row.len() {
+                    row[i] = Value::Null;
+                }
+            }
+        }
+    }
+}
+
+/// Blanks the cells of wall-time columns in the Markdown tables of `summary.md`.
+fn strip_time_cells(text: &str) -> String {
+    let mut drop: Vec<usize> = Vec::new();
+    let mut out = Vec::new();
+    for line in text.lines() {
+        if !line.starts_with('|') {
+            drop.clear();
+            out.push(line.to_string());
+            continue;
+        }
+        let cells: Vec<&str> = line.split('|').collect();
+        if drop.is_empty() && cells.iter().any(|c| is_time_column(c.trim())) {
+            drop = (0..cells.len())
+                .filter(|&i| is_time_column(cells[i].trim()))
+                .collect();
+            out.push(line.to_string());
+            continue;
+        }
+        let kept: Vec<&str> = cells
+            .iter()
+            .enumerate()
+            .map(|(i, c)| if drop.contains(&i) { "" } else { *c })
+            .collect();
+        out.push(kept.join("|"));
+    }
+    out.join("\n")
 }
 
 /// A line of `summary.md` that reports a wall time.

@@ -10,7 +10,7 @@
 //! - certificate specifications ([`spec`]), the `certify`, `audit` and `reduce` runs;
 //! - the whole `design` pipeline ([`design::run`]: typed request in, a directory out);
 //! - frames of the built-in street scene ([`render`]) and the Section 4.4 report ([`necessity`]);
-//! - the synthesis and renderer benchmarks of `sightline bench` ([`bench`]).
+//! - the synthesis and renderer benchmarks of `sightline bench` ([`mod@bench`]).
 //!
 //! Numerical outcomes are a [`Verdict`] returned with the result; an [`Error`] is bad input or
 //! I/O and says its [`ErrorKind`], so a front end maps it (to an exit code, an exception class)

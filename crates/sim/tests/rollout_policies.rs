@@ -465,7 +465,10 @@ fn controller_summary_statistics_by_hand() {
     assert_eq!(s.phi_xe_l1, Some(2.0));
     let check = s.certificate_check.unwrap();
     assert_eq!(check.safe_set_violations, 1);
-    assert_eq!(check.violations(), 1);
+    // The certificate does not cover frames the map failed on: each of the two rollouts with a
+    // perception failure is a violation of a certified design too.
+    assert_eq!(check.failure_rollouts, 2);
+    assert_eq!(check.violations(), 3);
     // Without a checked gamma the safe-set share is n/a; without rollouts every share is.
     let s = summarize_controller(&rec, None, GammaSource::None, &task(0.05, 0.02), &ts);
     assert_eq!(s.safe_set_exit_share, None);
